@@ -12,7 +12,11 @@ Runs ``vbi-twin launch`` on the case study (La Son - Tuy Loan, 33 m deck, 6 m sl
 4. the staggered scheme the graph runs against the fully coupled (iterated) one in-process,
    on 1+IM for speeds 40..120 km/h (target: within 0.5 %).
 
-Timings depend on the machine and on what else runs on it: the load average is printed.
+Before the lockstep cases it measures the floor under them (``ros_floor.py``): a bare rclpy
+round trip between two processes, whose inverse (with 1 ms steps) is the fastest a lockstep
+run could go on this machine at that moment; each case prints its round trip as a multiple of
+that floor.  Timings depend on the machine and on what else runs on it: the load average is
+printed.
 Usage: ``python benchmarks/bench_ros.py [--repeat N] [--quick] [--json FILE]``.
 """
 
@@ -24,6 +28,8 @@ import subprocess
 import sys
 import tempfile
 import time
+
+import ros_floor  # (benchmarks/ is on sys.path when this script runs)
 
 from vbi_twin.core.config import VbiConfig, with_overrides
 from vbi_twin.core.simulate import simulate
@@ -96,6 +102,21 @@ def machine_probe(cfg: VbiConfig) -> float:
     return best
 
 
+def cpu_per_step(res: dict) -> dict:
+    """CPU ms per simulated step of each node process of a launched run (start-up excluded)."""
+    steps = max(int(res['steps']), 1)
+    return {name: 1e3 * n['cpu_s'] / steps for name, n in res['twin']['nodes'].items()
+            if n.get('cpu_s') is not None}
+
+
+def cpu_text(res: dict) -> str:
+    """``bridge 0.31, truck 0.22, monitor 0.15 ms (sum 0.68 ms)``."""
+    per = cpu_per_step(res)
+    short = {k: k.replace('vbi_', '').replace('truck_', 'truck') for k in per}
+    return (', '.join(f'{short[k]} {v:.2f}' for k, v in per.items())
+            + f' ms (sum {sum(per.values()):.2f} ms)')
+
+
 def fmt_q(q: dict) -> str:
     return f'median {q["median"]:.3f} ms, p99 {q["p99"]:.3f} ms, max {q["max"]:.3f} ms'
 
@@ -114,6 +135,7 @@ def main() -> int:
     fleet = tmp / 'fleet20.yaml'
     fleet.write_text(fleet_yaml(20))
     cfg20 = load_config([CASE, str(fleet)])
+    simulate(load_config(CASE))     # (the first run loads the compiled kernels)
     ref1 = simulate(load_config(CASE))
     simulate(cfg20)
     ref20 = simulate(cfg20)
@@ -121,6 +143,12 @@ def main() -> int:
           f'20 trucks {ref20.t[-1] / ref20.wall_s:.0f} x real time')
     print(f'20-truck scenario: {len(ref20.t) - 1} steps ({ref20.t[-1]:.2f} s), up to '
           f'{on_corridor(cfg20)} trucks on the corridor at once')
+
+    floor = ros_floor.measure(domain=opts.domain_id)
+    out['bare_round_trip_ms'] = floor
+    print(f'bare rclpy round trip (2 processes, raw JointState, the twin QoS, EventsExecutor): '
+          f'{fmt_q(floor)}; ceiling for a lockstep run with 1 ms steps '
+          f'{floor["ceiling_x"]:.2f} x real time (node code and outputs taking no time)')
 
     cases = [
         ('lockstep, 1 truck, EventsExecutor', ['--config', CASE], 5.0, ref1),
@@ -154,14 +182,17 @@ def main() -> int:
               f'{", ".join(f"{f:.2f}" for f in factors)}), target >= {target:g} x '
               f'[{"ok" if max(factors) >= target else "MISSED"}]; round trip '
               f'{fmt_q(tw["round_trip_ms"])}; 1+IM {best["impact_factor"]:.6f}, rel. diff '
-              f'to simulate() {rel:.1e}; machine probe {probe:.0f} x, load '
-              f'{os.getloadavg()[0]:.2f}')
+              f'to simulate() {rel:.1e}; round trip / bare round trip '
+              f'{tw["round_trip_ms"]["median"] / floor["median"]:.1f}; machine probe '
+              f'{probe:.0f} x, load '
+              f'{os.getloadavg()[0]:.2f}; CPU per step {cpu_text(best)}')
         out['lockstep'][label] = {'realtime_factor': factors, 'target': target,
                                   'round_trip_ms': tw['round_trip_ms'],
                                   'impact_factor': best['impact_factor'],
                                   'impact_factor_simulate': ref.impact_factor,
                                   'rel_diff': rel, 'steps': best['steps'],
-                                  'machine_probe': probe, 'load': os.getloadavg()[0]}
+                                  'machine_probe': probe, 'load': os.getloadavg()[0],
+                                  'cpu_ms_per_step': cpu_per_step(best)}
 
     try:
         res = launch(['--config', CASE, '--config', str(fleet), '--mode', 'realtime'],
@@ -178,10 +209,11 @@ def main() -> int:
           f'behind the wall clock {fmt_q(tw["lag_ms"])}; {tw["late_steps"]} of '
           f'{res["steps"]} steps later than one period ({period:g} ms) '
           f'[{"ok" if held else "MISSED"}: p99 lag below one period]; machine probe '
-          f'{probe:.0f} x, load {os.getloadavg()[0]:.2f}')
+          f'{probe:.0f} x, load {os.getloadavg()[0]:.2f}; CPU per step {cpu_text(res)}')
     out['realtime_20'] = {'realtime_factor': tw['realtime_factor'],
                           'round_trip_ms': tw['round_trip_ms'], 'lag_ms': tw['lag_ms'],
                           'late_steps': tw['late_steps'], 'steps': res['steps'],
+                          'cpu_ms_per_step': cpu_per_step(res),
                           'machine_probe': probe}
 
     speeds = [60.0, 100.0] if opts.quick else [40.0, 60.0, 80.0, 100.0, 120.0]

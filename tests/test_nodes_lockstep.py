@@ -87,6 +87,9 @@ def test_lockstep_sprung_mass_equals_simulate(ros_domain_id, tmp_path):
     nodes = tw['nodes']
     assert set(nodes) == {'vbi_bridge', 'vbi_truck_0', 'vbi_monitor'}
     assert all(n['exit_code'] == 0 for n in nodes.values()), (nodes, err)
+    # each node's CPU time over the run (start-up excluded): positive, and no more than its
+    # threads could have used in the wall time of the whole launch
+    assert all(0.0 < n['cpu_s'] < 10.0 * res['wall_s'] + 60.0 for n in nodes.values()), nodes
     midspans = np.loadtxt(tmp_path / 'midspans.csv', delimiter=',', skiprows=1)
     assert midspans.shape == (res['steps'] + 1, 7)
 

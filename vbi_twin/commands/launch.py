@@ -541,7 +541,8 @@ def collect_result(cfg: VbiConfig, nodes: List[NodeSpec], args: argparse.Namespa
         'late_steps': br.get('late_steps'),
         'truck_nodes': {s.name: s.settings.get('vehicle_subset') for s in nodes
                         if s.module == 'truck_node'},
-        'nodes': {s.name: {'pid': s.pid, 'exit_code': s.exit_code} for s in nodes},
+        'nodes': {s.name: {'pid': s.pid, 'exit_code': s.exit_code,
+                           'cpu_s': _read(s.result_file).get('cpu_s')} for s in nodes},
         'ros_domain_id': os.environ.get('ROS_DOMAIN_ID') if args.domain_id is None
         else str(args.domain_id),
         'discovery_range': args.discovery,

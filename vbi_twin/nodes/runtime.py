@@ -75,6 +75,7 @@ class TwinNode(Node):
         self.cfg: VbiConfig = declare_config(self)
         self.done = False
         self.exit_code = 0
+        self._cpu_ready = time.process_time()
         if self.settings['heartbeat_file']:
             self._beat('starting')
             self.create_timer(0.5, self._beat)
@@ -92,6 +93,7 @@ class TwinNode(Node):
         wall = warm_up(model)
         log = self.get_logger().info if wall >= 1.0 else self.get_logger().debug
         log(f'numerical kernels ready in {wall:.2f} s')
+        self._cpu_ready = time.process_time()
 
     def progress_text(self) -> str:
         """Return one line on the progress, for the heartbeat file (subclasses)."""
@@ -125,11 +127,16 @@ class TwinNode(Node):
         """Write results; called once before the node is destroyed (subclasses)."""
 
     def write_result(self, result: Dict[str, Any]) -> None:
-        """Write ``result`` as JSON to the ``result_file`` setting, atomically (if set)."""
+        """
+        Write ``result`` as JSON to the ``result_file`` setting, atomically (if set).
+
+        ``cpu_s`` is added: CPU seconds (all threads) the process used since its kernels were
+        ready, i.e. the run and the waits for its peers, without the start-up.
+        """
         path = self.settings.get('result_file')
         if not path:
             return
-        write_json(path, result)
+        write_json(path, {**result, 'cpu_s': time.process_time() - self._cpu_ready})
 
 
 def write_json(path: str, obj: Any) -> None:
