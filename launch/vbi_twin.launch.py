@@ -47,7 +47,7 @@ def generate_launch_description():
         }])
     truck = Node(
         package='vbi_twin', executable='truck_node', name='vbi_truck_0', output='screen',
-        parameters=[config, {'wait_for_subscribers': 2}])
+        parameters=[config, {'wait_for_subscribers': 1}])
     monitor = Node(
         package='vbi_twin', executable='monitor_node', name='vbi_monitor', output='screen',
         parameters=[config, {

@@ -37,8 +37,9 @@ TWO = """
                        stiffness: [500000.0], damping: [0.0]}}
 """
 
-# Publishes four bad /vbi/axles messages once the run is 0.3 s in, then records the last
-# bridge and monitor statuses seen on /diagnostics until the bridge reports 'finished'.
+# Publishes four bad /vbi/axles messages (for the bridge) and three bad /vbi/steps blocks (for
+# the monitor) once the run is 0.3 s in, then records the last bridge and monitor statuses seen
+# on /diagnostics until the bridge reports 'finished'.
 INJECTOR = r'''
 import json, math, sys, time
 import rclpy
@@ -46,12 +47,14 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 out = sys.argv[1]
 rclpy.init()
 node = Node('fault_injector')
 qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 pub = node.create_publisher(JointState, '/vbi/axles', qos)
+pub_steps = node.create_publisher(Float64MultiArray, '/vbi/steps', qos)
 seen = {'t': 0.0, 'status': {}, 'finished': False}
 
 def on_mid(msg):
@@ -74,8 +77,17 @@ def axles(name, ns, x, v, f):
     msg.position, msg.velocity, msg.effort = [x], [v], [f]
     return msg
 
+def steps(k, deck_w, columns=12):
+    # one row: k, 9 midspan values, x and f of the one axle (12 columns)
+    msg = Float64MultiArray()
+    msg.layout.dim = [MultiArrayDimension(label='step', size=1, stride=columns),
+                      MultiArrayDimension(label='c', size=columns, stride=columns)]
+    msg.data = [float(k), deck_w] + [0.0] * (columns - 2)
+    return msg
+
 deadline = time.monotonic() + 60
-while (seen['t'] < 0.3 or pub.get_subscription_count() < 2) and time.monotonic() < deadline:
+while (seen['t'] < 0.3 or pub.get_subscription_count() < 1
+       or pub_steps.get_subscription_count() < 1) and time.monotonic() < deadline:
     rclpy.spin_once(node, timeout_sec=0.05)
 bad = [
     axles('sprung_mass/0', int(seen['t'] * 1e9) // 10**6 * 10**6, math.nan, 10.0, 1e4),
@@ -85,6 +97,9 @@ bad = [
 ]
 for msg in bad:
     pub.publish(msg)
+    rclpy.spin_once(node, timeout_sec=0.02)
+for msg in [steps(0, 0.0), steps(10**6, math.nan), steps(10**6, 0.0, columns=11)]:
+    pub_steps.publish(msg)
     rclpy.spin_once(node, timeout_sec=0.02)
 while not seen['finished'] and time.monotonic() < deadline:
     rclpy.spin_once(node, timeout_sec=0.05)
@@ -98,6 +113,9 @@ rclpy.try_shutdown()
 '''
 
 REASONS = ('non_finite', 'negative_load', 'unknown_truck', 'out_of_order')
+#: What the monitor rejects of the injected /vbi/steps blocks (a block before its turn, a NaN
+#: deck value, a row of the wrong width).
+MONITOR_REASONS = ('out_of_order', 'non_finite', 'malformed')
 
 
 class Launch:
@@ -191,8 +209,10 @@ def test_bad_messages_rejected_counted_and_reported(ros_domain_id, tmp_path):
     tw = res['twin']
     for reason in REASONS:
         assert tw['rejected'][reason] == 1, (reason, tw['rejected'])
-        assert tw['monitor_rejected'][reason] == 1, (reason, tw['monitor_rejected'])
     assert sum(tw['rejected'].values()) == len(REASONS)
+    for reason in MONITOR_REASONS:
+        assert tw['monitor_rejected'][reason] == 1, (reason, tw['monitor_rejected'])
+    assert sum(tw['monitor_rejected'].values()) == len(MONITOR_REASONS)
     # the twin kept running, undisturbed: realtime lockstep gives the in-process numbers
     ref = simulate(load_config(YANG, SHORT)).summary()
     assert res['steps'] == ref['steps']
@@ -204,6 +224,7 @@ def test_bad_messages_rejected_counted_and_reported(ros_domain_id, tmp_path):
     for reason in REASONS:
         assert bridge[f'rejected/{reason}'] == '1'
         assert monitor[f'bridge_rejected/{reason}'] == '1'
+    for reason in MONITOR_REASONS:
         assert monitor[f'rejected/{reason}'] == '1'
 
 
@@ -269,7 +290,7 @@ def test_hung_bridge_is_detected_and_everything_stopped(ros_domain_id):
 
 
 def test_stopped_monitor_holds_the_twin_back_and_nobody_is_dropped(ros_domain_id):
-    """A reader that stops for longer than the truck timeout flow-controls the twin: no drop."""
+    """A monitor stopped for longer than the truck timeout: nobody is dropped, nothing lost."""
     long_run = 'solver.free_vibration=15.0'
     run = Launch(['--config', YANG, '--set', long_run, '--truck-timeout', '1.0',
                   '--stall-timeout', '60'], ros_domain_id)
@@ -281,10 +302,10 @@ def test_stopped_monitor_holds_the_twin_back_and_nobody_is_dropped(ros_domain_id
     time.sleep(1.0)
     os.kill(pids['vbi_monitor'], signal.SIGSTOP)
     try:
-        # 5 x the truck timeout. Not longer: a reader stopped until the keep-all writers'
-        # flow control engages (about 10 s here) wedged Fast DDS in 2 of ~12 CI runs (after
-        # SIGCONT the truck's writer never saw an acknowledgement again; the bridge dropped
-        # the truck after truck_wait_limit), a limitation stated in the README
+        # 5 x the truck timeout. (When the monitor read the trucks' per-step /vbi/axles, a
+        # stop long enough for the keep-all writers' flow control to engage, about 10 s, wedged
+        # Fast DDS in 2 of ~12 CI runs, a limitation stated in the README; it now reads the
+        # bridge's /vbi/steps, 100 messages per simulated second)
         time.sleep(5.0)
     finally:
         os.kill(pids['vbi_monitor'], signal.SIGCONT)

@@ -268,11 +268,20 @@ def plan_nodes(cfg: VbiConfig, args: argparse.Namespace, run_dir: Path) -> List[
                    'traffic_topic': args.traffic_topic or '',
                    'pace_rate': float(args.rate) if args.mode == 'realtime' else 0.0}
     bridge.settings['wait_for_recorders'] = recorders
+    sinks = []
+    if getattr(args, 'record', None):
+        sinks.append(f'mcap:{Path(args.record).resolve()}')
+    if getattr(args, 'rrd', None):
+        sinks.append(f'rerun:{Path(args.rrd).resolve()}')
+    # the monitor reads /vbi/steps; with sinks it also reads the per-step topics for them
+    forwarders = 1 if sinks else 0
+    bridge.settings['wait_for_midspan'] = forwarders
     nodes = [bridge]
     for i, chunk in enumerate(split_vehicles(names, args.trucks)):
         name = f'vbi_truck_{i}'
         nodes.append(NodeSpec(name, 'truck_node', {
-            **common, 'vehicle_subset': chunk, 'wait_for_subscribers': 2,
+            **common, 'vehicle_subset': chunk, 'wait_for_subscribers': 1 + forwarders,
+            'wait_for_monitor': 1 if traffic else 0,
             'wait_for_recorders': recorders, 'exit_when_done': True, **traffic,
             'result_file': str(run_dir / f'{name}.json')},
             str(run_dir / f'{name}.json')))
@@ -285,11 +294,6 @@ def plan_nodes(cfg: VbiConfig, args: argparse.Namespace, run_dir: Path) -> List[
         monitor_settings['traffic'] = True
     if getattr(args, 'crossings', None):
         monitor_settings['crossings_csv'] = str(Path(args.crossings).resolve())
-    sinks = []
-    if getattr(args, 'record', None):
-        sinks.append(f'mcap:{Path(args.record).resolve()}')
-    if getattr(args, 'rrd', None):
-        sinks.append(f'rerun:{Path(args.rrd).resolve()}')
     if sinks:
         monitor_settings['sinks'] = ','.join(sinks)
     nodes.append(NodeSpec(MONITOR, 'monitor_node', monitor_settings,

@@ -13,6 +13,7 @@ Lockstep protocol (one round trip per step; ``t_k = k dt``)::
       truck  -> /vbi/axles/next  stamp t_k+3: x, xdot announced ahead
       bridge: step(x_k+1, f)                            (structure to t_k+1)
       bridge -> /clock, /vbi/midspan, shapes, ...       stamp t_k+1
+      bridge -> /vbi/steps (monitor)                   every steps_period: rows t_j..t_k+1
 
 which is exactly the sequence of :class:`vbi_twin.core.stepper.CoupledStepper` (the staggered
 scheme of ``simulate()``), so a lockstep run reproduces ``vbi-twin crossing`` to round-off.
@@ -44,12 +45,14 @@ from typing import Dict, List, Optional, Tuple
 import numpy as np
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
 
 from vbi_twin.core.engagement import corridor_extent, engaged_vehicles
 from vbi_twin.core.impact import operator_vector
 from vbi_twin.core.model import build_model
 from vbi_twin.core.stepper import BridgeStepper
 from vbi_twin.nodes import messages as m
+from vbi_twin.nodes import step_block as sb
 from vbi_twin.nodes.params import choice, flag, integer, number, Setting
 from vbi_twin.nodes.runtime import duration, run, TwinNode
 
@@ -78,14 +81,19 @@ class BridgeNode(TwinNode):
                 number(0.0, lo_open=True)),
         Setting('start_timeout', 60.0, 'wall s to wait for every truck to register',
                 number(0.0, lo_open=True)),
-        Setting('wait_for_subscribers', 0, 'number of /vbi/midspan subscribers (e.g. the '
-                'monitor) to wait for before step 0 (at most start_timeout)', integer(0, 1000)),
+        Setting('wait_for_subscribers', 0, 'number of /vbi/steps subscribers (the monitor) to '
+                'wait for before step 0 (at most start_timeout)', integer(0, 1000)),
+        Setting('wait_for_midspan', 0, 'number of /vbi/midspan subscribers to wait for before '
+                'step 0 besides the recorders (a monitor that passes it to its sinks)',
+                integer(0, 1000)),
         Setting('wait_for_recorders', 0, 'number of recorders (reading /vbi/midspan and /clock) '
                 'to wait for before step 0, on top of wait_for_subscribers', integer(0, 1000)),
         Setting('shape_period', 0.02, 'sim s between deflected-shape and slope messages '
                 '(0: every step)', number(0.0)),
         Setting('clock_period', 0.0, 'sim s between /clock messages (0: every step)',
                 number(0.0)),
+        Setting('steps_period', 0.01, 'sim s of steps per /vbi/steps message, the monitor\'s '
+                'input (0: one step per message)', number(0.0, 10.0)),
         Setting('diagnostics_period', 1.0, 'wall s between /diagnostics messages',
                 number(0.0, lo_open=True)),
         Setting('exit_when_done', True, 'exit after the last step', flag),
@@ -158,11 +166,18 @@ class BridgeNode(TwinNode):
 
         self.lay_surface = m.JointStateLayout(self.active_names)
         self.lay_mid = m.JointStateLayout(self._probes[0])
+        # /vbi/steps: the midspan columns of the structures in the model, and the block
+        self._mid_cols = np.array([sb.PER_STRUCTURE * sb.STRUCTURES.index(n)
+                                   for n in self._probes[0]], dtype=np.int64)
+        self._mid_row = np.full(sb.X0 - 1, np.nan)
+        self._axle_nan = np.full(nax, np.nan)
+        self.block = sb.StepBlockWriter(nax, int(round(s['steps_period'] / self.dt)))
         self.reader = m.JointStateReader()
         self.msg_clock = Clock()
         self.pub_surface = self.create_publisher(JointState, m.SURFACE, m.EXCHANGE_QOS)
         self.pub_slope = self.create_publisher(JointState, m.SURFACE_SLOPE, m.SLOW_QOS)
         self.pub_mid = self.create_publisher(JointState, m.MIDSPAN, m.STEP_QOS)
+        self.pub_steps = self.create_publisher(Float64MultiArray, m.STEPS, m.STEP_QOS)
         self.pub_clock = self.create_publisher(Clock, m.CLOCK, m.CLOCK_QOS)
         self.pub_diag = self.create_publisher(m.DiagnosticArray, m.DIAGNOSTICS, m.DIAG_QOS)
         self.pub_shape = {name: self.create_publisher(m.PolygonStamped, m.shape_topic(name),
@@ -352,14 +367,16 @@ class BridgeNode(TwinNode):
     def _can_start(self) -> bool:
         if self.n_state.get(0, 0) < self.n_active:
             return False
-        rec = self.settings['wait_for_recorders']
-        need = self.settings['wait_for_subscribers'] + rec
-        if (self.pub_mid.get_subscription_count() < need
+        s = self.settings
+        rec = s['wait_for_recorders']
+        need, mid = s['wait_for_subscribers'], s['wait_for_midspan'] + rec
+        if (self.pub_steps.get_subscription_count() < need
+                or self.pub_mid.get_subscription_count() < mid
                 or self.pub_clock.get_subscription_count() < rec):
-            if time.monotonic() - self.t_created < self.settings['start_timeout']:
+            if time.monotonic() - self.t_created < s['start_timeout']:
                 return False
-            self.get_logger().warning(f'starting without the {need} /vbi/midspan and {rec} '
-                                      '/clock subscriber(s) waited for')
+            self.get_logger().warning(f'starting without the {need} /vbi/steps, {mid} '
+                                      f'/vbi/midspan and {rec} /clock subscriber(s) waited for')
         return True
 
     def _start(self) -> None:
@@ -439,7 +456,9 @@ class BridgeNode(TwinNode):
     def _publish_outputs(self, k: int) -> None:
         st = self.stepper
         names, rows_w, rows_m = self._probes
-        msg = self.lay_mid.encode(k, self.dt, rows_w @ st.u, rows_w @ st.v, rows_m @ st.u)
+        w, wdot, mom = rows_w @ st.u, rows_w @ st.v, rows_m @ st.u
+        msg = self.lay_mid.encode(k, self.dt, w, wdot, mom)
+        self._add_block_row(k, w, wdot, mom)
         if k % self._clock_every == 0:
             ns = int(round(k * self.dt * 1e9))
             stamp = self.msg_clock.clock
@@ -455,6 +474,23 @@ class BridgeNode(TwinNode):
             if len(self.surf) and self.surf_k > k and self.surf_step == self.surf_k:
                 self.pub_slope.publish(m.joint_state(m.step_stamp(self.surf_k, self.dt),
                                                      self.surf_names, self.surf[:, 3]))
+
+    def _add_block_row(self, k: int, w: np.ndarray, wdot: np.ndarray, mom: np.ndarray) -> None:
+        """Add step ``k`` to the /vbi/steps block; send the block when full or at the end."""
+        mid, cols = self._mid_row, self._mid_cols
+        mid[cols], mid[cols + 1], mid[cols + 2] = w, wdot, mom
+        entry = self.states.get(k)
+        x, f = self._axle_nan.copy(), self._axle_nan.copy()
+        if entry is not None:
+            idx = self.active_idx
+            x[idx], f[idx] = entry[0][idx], entry[1][idx]
+        if self.block.add(k, mid, x, f) or k >= self.n_steps:
+            self._send_block()
+
+    def _send_block(self) -> None:
+        msg = self.block.take()
+        if msg is not None:
+            m.publish(self.pub_steps, msg, self.get_logger())
 
     # --- timers --------------------------------------------------------------------------------
     def _poll(self) -> None:
@@ -522,6 +558,7 @@ class BridgeNode(TwinNode):
         self.failed = reason
         self.get_logger().error(reason)
         self.phase = FINISHED
+        self._send_block()
         self._publish_diagnostics()
         self.exit_code = 1
         self.done = True
@@ -537,7 +574,8 @@ class BridgeNode(TwinNode):
             f'p99 {st["round_trip_ms"]["p99"]:.3f} ms')
         self._publish_diagnostics()
         # samples not yet acknowledged by a lagging reader (the monitor, a recorder) die with us
-        for pub in (self.pub_mid, self.pub_clock, self.pub_diag, self.pub_surface):
+        for pub in (self.pub_steps, self.pub_mid, self.pub_clock, self.pub_diag,
+                    self.pub_surface):
             pub.wait_for_all_acked(timeout=duration(5.0))
         self.write_result(self.stats())
         if self.settings['exit_when_done']:
@@ -616,6 +654,10 @@ class BridgeNode(TwinNode):
     def finish(self, interrupted: bool) -> None:
         """Write the result file when the run stopped early (interrupted or failed)."""
         if interrupted or self.failed:
+            try:
+                self._send_block()       # the steps taken reach the monitor
+            except Exception as exc:  # noqa: BLE001 - still write the result
+                self.get_logger().error(f'sending the last steps: {exc}')
             self.write_result(self.stats())
 
 

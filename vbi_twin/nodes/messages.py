@@ -41,6 +41,9 @@ SURFACE = '/vbi/surface'
 SURFACE_SLOPE = '/vbi/surface/slope'
 #: Midspan responses of deck and slabs from the bridge (JointState: w, dw/dt, moment).
 MIDSPAN = '/vbi/midspan'
+#: Blocks of consecutive coupled steps from the bridge, the monitor's input
+#: (std_msgs/Float64MultiArray: midspans, axle positions, contact forces; see ``step_block``).
+STEPS = '/vbi/steps'
 #: Running 1+IM of the current crossing from the monitor (std_msgs/Float64).
 IMPACT = '/vbi/impact_factor'
 #: 1+IM of each finished crossing from the monitor (std_msgs/Float64).

@@ -1,10 +1,12 @@
 """
 Monitor node: the running and per-crossing impact factor 1+IM, lift-off and faults.
 
-It joins, step by step, the deck midspan response from the bridge (``/vbi/midspan``) with the
-axle positions and contact forces from the trucks (``/vbi/axles``), and evaluates the
-quasi-static midspan deflection and moment of the same deck model under the static axle loads
-at the same positions (influence vectors of :func:`vbi_twin.core.impact.influence_vectors`).
+It reads, in blocks of consecutive steps from the bridge (``/vbi/steps``,
+:mod:`vbi_twin.nodes.step_block`), the deck midspan response with the axle positions and
+contact forces that produced it, and evaluates the quasi-static midspan deflection and moment
+of the same deck model under the static axle loads at the same positions (influence vectors of
+:func:`vbi_twin.core.impact.influence_vectors`).  It does not read the per-step topics
+(``/vbi/midspan``, ``/vbi/axles``) unless it has sinks to pass them to.
 
 - Running 1+IM = max |dynamic| / max |quasi-static| since the start of the current crossing,
   on ``/vbi/impact_factor`` every ``publish_period`` (sim s).
@@ -37,7 +39,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 import numpy as np
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64, String
+from std_msgs.msg import Float64, Float64MultiArray, String
 
 import json
 
@@ -46,7 +48,8 @@ from vbi_twin.core.impact import influence_vectors
 from vbi_twin.core.model import build_model
 from vbi_twin.core.slots import PARK
 from vbi_twin.nodes import messages as m
-from vbi_twin.nodes.params import flag, integer, number, Setting, text
+from vbi_twin.nodes import step_block as sb
+from vbi_twin.nodes.params import flag, number, Setting, text
 from vbi_twin.nodes.runtime import duration, run, TwinNode
 from vbi_twin.nodes.sinks import open_sinks
 
@@ -138,8 +141,6 @@ class MonitorNode(TwinNode):
         Setting('history_dir', '', 'directory for midspans.csv and histories.npz of the run '
                 '(empty: none)', text),
         Setting('sinks', '', "comma-separated sink specs 'scheme:argument' (empty: none)", text),
-        Setting('max_pending', 50000, 'steps the midspan may run ahead of missing truck data '
-                'before those steps are processed without it', integer(10)),
         Setting('finish_grace', 30.0, "wall s without progress, once the bridge has reported "
                 "'finished', after which the missing steps are given up", number(0.0)),
         Setting('sink_settle', 1.0, 'wall s without a new message after which the sinks are '
@@ -188,13 +189,11 @@ class MonitorNode(TwinNode):
         self._publish_every = max(1, int(round(s['publish_period'] / self.dt)))
 
         self.mid: Dict[int, tuple] = {}
-        # raw messages are queued by the callbacks and handled in blocks (fewer Python calls)
-        self.q_mid: List[bytes] = []
-        self.q_ax: List[bytes] = []
-        self._mid_index: Dict[tuple, tuple] = {}
-        # step -> [x, f (all axles, NaN: not received), number of vehicles received]
+        # /vbi/steps blocks are queued by the callback and handled by the drain
+        self.q_steps: List[Float64MultiArray] = []
+        self.k_block = 0                 # the step the next block must start with
+        # step -> [x, f (all axles, NaN: not in the model), number of vehicles in the model]
         self.ax: Dict[int, list] = {}
-        self.last_ax = [-1] * len(self.names)
         self.next_k = 0
         self.dropped: Dict[int, int] = {}
         self.run_x = _Extremes(0)
@@ -234,17 +233,17 @@ class MonitorNode(TwinNode):
             self.create_subscription(JointState, m.TRAFFIC_LOADS, self._on_plan, m.STEP_QOS,
                                      raw=True)
         self.reader = m.JointStateReader()
-        self.create_subscription(JointState, m.MIDSPAN, self._on_midspan, m.STEP_QOS, raw=True)
-        self.create_subscription(JointState, m.AXLES, self._on_axles, m.STEP_QOS, raw=True)
-        self.create_subscription(DiagnosticArray, m.DIAGNOSTICS, self._on_diagnostics,
-                                 m.DIAG_QOS)
         self.t_finalized: Optional[float] = None
-        # per-step messages this node received itself: a recorder must have as many
+        # per-step messages this node received itself (for its sinks): a recorder must have as
+        # many
         self.n_received = {m.MIDSPAN: 0, m.AXLES: 0}
         self.t_sink_msg = time.monotonic()
         self.sinks = open_sinks(self, s['sinks'])
         if self.sinks:
             self._subscribe_for_sinks()
+        self.create_subscription(Float64MultiArray, m.STEPS, self._on_steps, m.STEP_QOS)
+        self.create_subscription(DiagnosticArray, m.DIAGNOSTICS, self._on_diagnostics,
+                                 m.DIAG_QOS)
         self.create_timer(0.1, self._poll)
         self.create_timer(0.01, self._drain)
         self.create_timer(s['diagnostics_period'], self._publish_diagnostics)
@@ -252,7 +251,11 @@ class MonitorNode(TwinNode):
 
     # --- sinks ---------------------------------------------------------------------------------
     def _subscribe_for_sinks(self) -> None:
-        """Pass the bridge's and trucks' other topics to the sinks too."""
+        """Pass the bridge's and trucks' topics to the sinks (the per-step ones included)."""
+        self.create_subscription(JointState, m.MIDSPAN, self._per_step(m.MIDSPAN), m.STEP_QOS,
+                                 raw=True)
+        self.create_subscription(JointState, m.AXLES, self._per_step(m.AXLES), m.STEP_QOS,
+                                 raw=True)
         topics = [(m.SURFACE, JointState, m.EXCHANGE_QOS),
                   (m.SURFACE_SLOPE, JointState, m.SLOW_QOS)]
         topics += [(m.shape_topic(n), m.PolygonStamped, m.SLOW_QOS)
@@ -260,6 +263,18 @@ class MonitorNode(TwinNode):
         topics += [(m.truck_state_topic(v), JointState, m.SLOW_QOS) for v in self.names]
         for topic, mtype, qos in topics:
             self.create_subscription(mtype, topic, self._forwarder(topic), qos)
+
+    def _per_step(self, topic: str):
+        """Forward a per-step topic (counted: the recorders must have as many at the end)."""
+        def forward(raw: bytes) -> None:
+            self.n_received[topic] += 1
+            try:
+                k = m.stamp_step(self.reader.decode(raw), self.dt)
+            except m.Rejected as err:
+                self._reject(err, topic)
+                return
+            self._to_sinks(topic, deserialize_message(raw, JointState), k * self.dt)
+        return forward
 
     def _forwarder(self, topic: str):
         def forward(msg: Any) -> None:
@@ -284,85 +299,51 @@ class MonitorNode(TwinNode):
         if n <= 20 or n % 1000 == 0:
             self.get_logger().warning(f'rejected a message on {topic}: {err} ({n} so far)')
 
-    def _on_midspan(self, raw: bytes) -> None:
-        self.n_received[m.MIDSPAN] += 1
-        self.q_mid.append(raw)
-        if len(self.q_mid) >= QUEUE:
-            self._drain()
-
-    def _on_axles(self, raw: bytes) -> None:
-        self.n_received[m.AXLES] += 1
-        self.q_ax.append(raw)
-        if len(self.q_ax) >= QUEUE:
+    def _on_steps(self, msg: Float64MultiArray) -> None:
+        self.q_steps.append(msg)
+        if len(self.q_steps) >= QUEUE:
             self._drain()
 
     def _drain(self) -> None:
-        """Take the queued messages (axle states first) and process the steps now complete."""
-        if not (self.q_ax or self.q_mid):
+        """Take the queued step blocks and process the steps now complete."""
+        if not self.q_steps:
             return
-        queued, self.q_ax = self.q_ax, []
-        for raw in queued:
-            self._take_axles(raw)
-        queued, self.q_mid = self.q_mid, []
-        for raw in queued:
-            self._take_midspan(raw)
+        queued, self.q_steps = self.q_steps, []
+        for msg in queued:
+            self._take_block(msg)
         self._process()
 
-    def _take_midspan(self, raw: bytes) -> None:
+    def _take_block(self, msg: Float64MultiArray) -> None:
+        """Enter the steps of one ``/vbi/steps`` block (the next ones expected, or rejected)."""
+        n = len(self.ids)
         try:
-            msg = self.reader.decode(raw)
-            m.check_joint_state(msg, ('position', 'velocity', 'effort'))
-            if 'deck' not in msg.name:
-                raise m.Rejected(m.MALFORMED, "no 'deck' entry")
-            k = m.stamp_step(msg, self.dt)
-            if k < self.next_k or k in self.mid:
-                raise m.Rejected(m.OUT_OF_ORDER, f'midspan for step {k} (next {self.next_k})')
+            rows = sb.decode_block(msg, n)
+            k0 = int(rows[0, 0])
+            if k0 != self.k_block:
+                raise m.Rejected(m.OUT_OF_ORDER, f'steps from {k0}, expected {self.k_block}')
         except m.Rejected as err:
-            self._reject(err, m.MIDSPAN)
+            self._reject(err, m.STEPS)
             return
-        key = msg.name
-        where = self._mid_index.get(key)
-        if where is None:
-            where = self._mid_index[key] = tuple(key.index(n) if n in key else -1
-                                                 for n in ('deck', 'slab1', 'slab2'))
-        pos = msg.position
-        i, j1, j2 = where
-        self.mid[k] = (float(pos[i]), float(msg.effort[i]), float(pos[j1]) if j1 >= 0 else 0.0,
-                       float(pos[j2]) if j2 >= 0 else 0.0)
-        if self.sinks:
-            self._to_sinks(m.MIDSPAN, deserialize_message(raw, JointState), k * self.dt)
-
-    def _take_axles(self, raw: bytes) -> None:
-        try:
-            msg, k, g = m.decode_axle_state(self.reader, raw, self.dt, self.index)
-            eff = msg.effort
-            vs = g.vehicle_list
-            last = self.last_ax
-            for v in vs:
-                if self.dropped and v in self.dropped and k > self.dropped[v]:
-                    raise m.Rejected(m.DROPPED_TRUCK, f'truck {self.names[v]!r} was dropped')
-                if k <= last[v]:
-                    raise m.Rejected(m.OUT_OF_ORDER, f'truck {self.names[v]!r}: step {k}, '
-                                                     f'expected {last[v] + 1}')
-            # a step skipped (k > last + 1) stays a gap; the stream goes on from k
-            for v in vs:
-                last[v] = k
-            if k < self.next_k:
-                raise m.Rejected(m.OUT_OF_ORDER, f'axle states for step {k}, already past')
-        except m.Rejected as err:
-            self._reject(err, m.AXLES)
-            return
-        entry = self.ax.get(k)
-        if entry is None:
-            entry = self.ax[k] = [np.full(len(self.ids), np.nan),
-                                  np.full(len(self.ids), np.nan), 0]
-        entry[0][g.axles] = msg.position
-        entry[1][g.axles] = eff
-        if self.traffic:                 # a parked slot axle carries nothing
-            entry[1][g.axles[msg.position <= PARK_BELOW]] = np.nan
-        entry[2] += len(vs)
-        if self.sinks:
-            self._to_sinks(m.AXLES, deserialize_message(raw, JointState), k * self.dt)
+        self.k_block = k0 + len(rows)
+        cols = [1 + sb.PER_STRUCTURE * sb.STRUCTURES.index(name) for name in sb.STRUCTURES]
+        w, mom = rows[:, cols[0]], rows[:, cols[0] + 2]
+        s1 = np.nan_to_num(rows[:, cols[1]], nan=0.0)   # 0: no such slab (as simulate())
+        s2 = np.nan_to_num(rows[:, cols[2]], nan=0.0)
+        xs, fs = rows[:, sb.X0:sb.X0 + n], rows[:, sb.X0 + n:]
+        present = ~np.isnan(xs)
+        for r, k in enumerate(range(k0, k0 + len(rows))):
+            x = xs[r].copy()
+            f = fs[r].copy()
+            count = len(self.names)
+            if not present[r].all():     # a truck no longer in the model: dropped
+                for v in sorted(set(self.vehicle_of[~present[r]].tolist())):
+                    count -= 1
+                    if v not in self.dropped:
+                        self._on_drop(v, k - 1)
+            if self.traffic:             # a parked slot axle carries nothing
+                f[x <= PARK_BELOW] = np.nan
+            self.mid[k] = (float(w[r]), float(mom[r]), float(s1[r]), float(s2[r]))
+            self.ax[k] = [x, f, count]
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         self._drain()
@@ -457,13 +438,6 @@ class MonitorNode(TwinNode):
         self._publish_diagnostics()
 
     # --- processing ----------------------------------------------------------------------------
-    def _ready(self, k: int) -> bool:
-        entry = self.ax.get(k)
-        expected = len(self.names)
-        if self.dropped:
-            expected -= sum(1 for last in self.dropped.values() if last < k)
-        return (entry[2] if entry is not None else 0) >= expected
-
     def _process(self, force: bool = False) -> None:
         nv = len(self.names)
         block: List[int] = []
@@ -477,20 +451,13 @@ class MonitorNode(TwinNode):
                         self._block(block)
                         block = []
                     self.loads = self.load_changes.pop(k)
-            entry = self.ax.get(k)
-            if not self.dropped and entry is not None and entry[2] == nv:
-                block.append(k)          # every truck's state is in: the common case
+            if self.ax[k][2] == nv:
+                block.append(k)          # every truck in the model: the common case
                 self.next_k = k + 1
                 continue
             if block:
                 self._block(block)
                 block = []
-            if not self._ready(k):
-                if not force and len(self.mid) <= self.settings['max_pending']:
-                    break
-                self.gap_steps += 1
-                if self.crossing is not None:
-                    self.crossing.complete = False
             self._step(k)
             self.next_k = k + 1
         if block:
@@ -734,6 +701,8 @@ class MonitorNode(TwinNode):
         if self.finished:
             return
         self.finished = True
+        if self.bridge_final is not None and self.next_k <= self.bridge_final:
+            self.gap_steps += self.bridge_final + 1 - self.next_k   # never received
         if self.crossing is not None:
             c = self.crossing
             self._end_crossing(truncated=(c.end - c.last_on) * self.dt < self.fv - 0.5 * self.dt)

@@ -54,8 +54,12 @@ class TruckNode(TwinNode):
                 'vehicles of vehicles.names)', names),
         Setting('state_period', 0.01, 'sim s between /vbi/trucks/<name>/state messages '
                 '(0: every step, negative: none)', number()),
-        Setting('wait_for_subscribers', 1, 'number of /vbi/axles subscribers (bridge, monitor) '
-                'to wait for before registering', integer(0, 1000)),
+        Setting('wait_for_subscribers', 1, 'number of /vbi/axles subscribers (the bridge, and '
+                'a monitor that passes it to its sinks) to wait for before registering',
+                integer(0, 1000)),
+        Setting('wait_for_monitor', 0, 'number of monitors to wait for on the traffic topics '
+                '(/vbi/traffic/vehicles and /vbi/traffic/loads) before registering',
+                integer(0, 1000)),
         Setting('wait_for_recorders', 0, 'number of recorders (reading /vbi/axles and '
                 '/vbi/axles/next) to wait for too', integer(0, 1000)),
         Setting('exit_when_done', True, "exit when the bridge reports 'finished'", flag),
@@ -150,8 +154,8 @@ class TruckNode(TwinNode):
             return
         rec = self.settings['wait_for_recorders']
         need = self.settings['wait_for_subscribers']
-        # a traffic stream's announcements are read by the monitor too (when one is expected)
-        monitor = 1 if self.traffic is not None and need >= 2 else 0
+        # a traffic stream's announcements are read by the monitor (when one is expected)
+        monitor = self.settings['wait_for_monitor'] if self.traffic is not None else 0
         if (self.pub_axles.get_subscription_count() < need + rec
                 or self.pub_next.get_subscription_count() < 1 + rec
                 or (monitor and (self.traffic.pub.get_subscription_count() < monitor
