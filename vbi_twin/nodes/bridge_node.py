@@ -167,8 +167,8 @@ class BridgeNode(TwinNode):
         self.lay_surface = m.JointStateLayout(self.active_names)
         self.lay_mid = m.JointStateLayout(self._probes[0])
         # /vbi/steps: the midspan columns of the structures in the model, and the block
-        self._mid_cols = np.array([sb.PER_STRUCTURE * sb.STRUCTURES.index(n)
-                                   for n in self._probes[0]], dtype=np.int64)
+        self._mid_cols = np.array([sb.midspan_column(n) - 1 for n in self._probes[0]],
+                                  dtype=np.int64)
         self._mid_row = np.full(sb.X0 - 1, np.nan)
         self._axle_nan = np.full(nax, np.nan)
         self.block = sb.StepBlockWriter(nax, int(round(s['steps_period'] / self.dt)))

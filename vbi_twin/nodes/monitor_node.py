@@ -234,8 +234,7 @@ class MonitorNode(TwinNode):
                                      raw=True)
         self.reader = m.JointStateReader()
         self.t_finalized: Optional[float] = None
-        # per-step messages this node received itself (for its sinks): a recorder must have as
-        # many
+        # per-step messages this node forwarded to its sinks: a recorder must have as many
         self.n_received = {m.MIDSPAN: 0, m.AXLES: 0}
         self.t_sink_msg = time.monotonic()
         self.sinks = open_sinks(self, s['sinks'])
@@ -325,10 +324,10 @@ class MonitorNode(TwinNode):
             self._reject(err, m.STEPS)
             return
         self.k_block = k0 + len(rows)
-        cols = [1 + sb.PER_STRUCTURE * sb.STRUCTURES.index(name) for name in sb.STRUCTURES]
-        w, mom = rows[:, cols[0]], rows[:, cols[0] + 2]
-        s1 = np.nan_to_num(rows[:, cols[1]], nan=0.0)   # 0: no such slab (as simulate())
-        s2 = np.nan_to_num(rows[:, cols[2]], nan=0.0)
+        deck, slab1, slab2 = (sb.midspan_column(name) for name in sb.STRUCTURES)
+        w, mom = rows[:, deck], rows[:, deck + 2]
+        s1 = np.nan_to_num(rows[:, slab1], nan=0.0)   # 0: no such slab (as simulate())
+        s2 = np.nan_to_num(rows[:, slab2], nan=0.0)
         xs, fs = rows[:, sb.X0:sb.X0 + n], rows[:, sb.X0 + n:]
         present = ~np.isnan(xs)
         for r, k in enumerate(range(k0, k0 + len(rows))):

@@ -41,6 +41,11 @@ PER_STRUCTURE = 3
 X0 = 1 + PER_STRUCTURE * len(STRUCTURES)
 
 
+def midspan_column(structure: str) -> int:
+    """Column of the midspan w of ``structure`` (dw/dt and the moment follow it)."""
+    return 1 + PER_STRUCTURE * STRUCTURES.index(structure)
+
+
 def n_columns(n_axles: int) -> int:
     """Columns of a block row for a fleet of ``n_axles`` axles."""
     return X0 + 2 * n_axles
