@@ -480,10 +480,13 @@ class BridgeNode(TwinNode):
         mid, cols = self._mid_row, self._mid_cols
         mid[cols], mid[cols + 1], mid[cols + 2] = w, wdot, mom
         entry = self.states.get(k)
-        x, f = self._axle_nan.copy(), self._axle_nan.copy()
-        if entry is not None:
-            idx = self.active_idx
-            x[idx], f[idx] = entry[0][idx], entry[1][idx]
+        if entry is not None and self.n_active == len(self.names):
+            x, f = entry                 # every truck in the model (the writer copies the row)
+        else:                            # only the axles in the model, NaN for the others
+            x, f = self._axle_nan.copy(), self._axle_nan.copy()
+            if entry is not None:
+                idx = self.active_idx
+                x[idx], f[idx] = entry[0][idx], entry[1][idx]
         if self.block.add(k, mid, x, f) or k >= self.n_steps:
             self._send_block()
 

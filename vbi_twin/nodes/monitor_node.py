@@ -424,12 +424,7 @@ class MonitorNode(TwinNode):
         self.dropped[v] = last
         self.get_logger().warning(f'the bridge dropped truck {self.names[v]!r} after step '
                                   f'{last}: the crossing is incomplete')
-        first = self.axles_of[v][0]
-        for k, entry in self.ax.items():
-            if k > last and not np.isnan(entry[0][first]):
-                entry[0][self.axles_of[v]] = np.nan
-                entry[1][self.axles_of[v]] = np.nan
-                entry[2] -= 1
+        # (the bridge's rows after the drop carry NaN for its axles: nothing to undo here)
         if self.crossing is not None:
             self.crossing.complete = False
         else:
@@ -549,12 +544,10 @@ class MonitorNode(TwinNode):
 
     def _step(self, k: int) -> None:
         w, mom, s1, s2 = self.mid.pop(k)
-        entry = self.ax.pop(k, None)
+        entry = self.ax.pop(k)
         t = k * self.dt
         idx = None
-        if entry is None:
-            xs = fs = np.zeros(0)
-        elif entry[2] == len(self.names):
+        if entry[2] == len(self.names):
             xs, fs = entry[0], entry[1]
         else:
             idx = np.flatnonzero(~np.isnan(entry[0]))
