@@ -4,13 +4,15 @@ Speed of the live twin (ROS 2 nodes as processes) and the error of its coupling 
 Runs ``vbi-twin launch`` on the case study (La Son - Tuy Loan, 33 m deck, 6 m slabs, HL93 at
 100 km/h) and prints:
 
-1. lockstep with 1 truck: simulated time / wall time (target >= 5 x real time), per executor;
+1. lockstep with 1 truck: simulated time / wall time (target >= 5 x real time), with the
+   launch's default block coupling (one exchange per ``solver.block_steps`` = 20 steps) per
+   executor, and with the staggered coupling (one exchange per step) for comparison;
 2. lockstep with 20 trucks on the corridor, from 1, 2 and 4 truck nodes (target >= 1 x);
 3. realtime with 20 trucks at 1 kHz steps: the surface -> truck -> bridge round trip (median,
-   p99), the lag of each step behind the wall clock (median, p99, worst) and the steps late by
-   more than one period;
-4. the staggered scheme the graph runs against the fully coupled (iterated) one in-process,
-   on 1+IM for speeds 40..120 km/h (target: within 0.5 %).
+   p99), the lag behind the wall clock of every step and of the last step of every exchange
+   (median, p99, worst) and the steps late by more than one exchange period;
+4. the block and staggered schemes the graph runs against the fully coupled (iterated) one
+   in-process, on 1+IM for speeds 40..120 km/h (target: within 0.5 %).
 
 Before the lockstep cases it measures the floor under them (``ros_floor.py``): a bare rclpy
 round trip between two processes, whose inverse (with 1 ms steps) is the fastest a lockstep
@@ -150,10 +152,16 @@ def main() -> int:
           f'{fmt_q(floor)}; ceiling for a lockstep run with 1 ms steps '
           f'{floor["ceiling_x"]:.2f} x real time (node code and outputs taking no time)')
 
+    block = {'solver.coupling': 'block'}
+    ref1 = simulate(with_overrides(load_config(CASE), block))
+    ref1s = simulate(load_config(CASE))
+    ref20 = simulate(with_overrides(cfg20, block))
     cases = [
         ('lockstep, 1 truck, EventsExecutor', ['--config', CASE], 5.0, ref1),
         ('lockstep, 1 truck, SingleThreadedExecutor', ['--config', CASE, '--executor',
                                                        'single'], 5.0, ref1),
+        ('lockstep, 1 truck, staggered coupling', ['--config', CASE, '--coupling',
+                                                   'staggered'], 5.0, ref1s),
         ('lockstep, 20 trucks, 1 truck node', ['--config', CASE, '--config', str(fleet)],
          1.0, ref20),
         ('lockstep, 20 trucks, 2 truck nodes', ['--config', CASE, '--config', str(fleet),
@@ -202,15 +210,21 @@ def main() -> int:
         return 1
     probe = machine_probe(case_cfg)
     tw = res['twin']
-    period = 1e3 * cfg20.solver.dt
-    held = tw['lag_ms']['p99'] < period
-    print(f'realtime, 20 trucks, 1 kHz: {res["steps"]} steps in {res["wall_s"]:.3f} s wall '
-          f'({tw["realtime_factor"]:.4f} x); round trip {fmt_q(tw["round_trip_ms"])}; lag '
-          f'behind the wall clock {fmt_q(tw["lag_ms"])}; {tw["late_steps"]} of '
-          f'{res["steps"]} steps later than one period ({period:g} ms) '
-          f'[{"ok" if held else "MISSED"}: p99 lag below one period]; machine probe '
-          f'{probe:.0f} x, load {os.getloadavg()[0]:.2f}; CPU per step {cpu_text(res)}')
+    per = tw.get('steps_per_exchange') or 1
+    period = 1e3 * cfg20.solver.dt * per
+    held = tw['exchange_lag_ms']['p99'] < period
+    print(f'realtime, 20 trucks, 1 kHz, {per} steps per exchange: {res["steps"]} steps in '
+          f'{res["wall_s"]:.3f} s wall ({tw["realtime_factor"]:.4f} x); round trip '
+          f'{fmt_q(tw["round_trip_ms"])}; lag behind the wall clock of every step '
+          f'{fmt_q(tw["lag_ms"])} (a step waits for the last of its block: up to '
+          f'{per - 1} ms by construction), of the last step of each exchange '
+          f'{fmt_q(tw["exchange_lag_ms"])}; {tw["late_steps"]} of {res["steps"]} steps later '
+          f'than one exchange period ({period:g} ms) [{"ok" if held else "MISSED"}: p99 '
+          f'exchange lag below one exchange period]; machine probe {probe:.0f} x, load '
+          f'{os.getloadavg()[0]:.2f}; CPU per step {cpu_text(res)}')
     out['realtime_20'] = {'realtime_factor': tw['realtime_factor'],
+                          'exchange_lag_ms': tw['exchange_lag_ms'],
+                          'steps_per_exchange': per,
                           'round_trip_ms': tw['round_trip_ms'], 'lag_ms': tw['lag_ms'],
                           'late_steps': tw['late_steps'], 'steps': res['steps'],
                           'cpu_ms_per_step': cpu_per_step(res),
@@ -218,24 +232,32 @@ def main() -> int:
 
     speeds = [60.0, 100.0] if opts.quick else [40.0, 60.0, 80.0, 100.0, 120.0]
     out['coupling'] = []
-    print('staggered (the graph) vs iterated (fully coupled) 1+IM, case study:')
-    for kmh in speeds:
-        base = with_overrides(load_config(CASE), {'vehicles.0.speed': kmh / 3.6})
+    print('block (the graph\'s default) and staggered vs iterated (fully coupled) 1+IM, case '
+          'study and the 20-truck scenario:')
+    cases = [(f'{kmh:5.0f} km/h', with_overrides(load_config(CASE),
+                                                 {'vehicles.0.speed': kmh / 3.6}))
+             for kmh in speeds] + [('20 trucks', cfg20)]
+    for title, base in cases:
         t0 = time.perf_counter()
         stag = simulate(base)
+        blk = simulate(with_overrides(base, block))
         it = simulate(with_overrides(base, {'solver.coupling': 'iterated'}))
         wall = time.perf_counter() - t0
-        d = stag.impact_factor / it.impact_factor - 1.0
-        dm = stag.impact_factor_moment / it.impact_factor_moment - 1.0
-        print(f'  {kmh:5.0f} km/h: staggered {stag.impact_factor:.6f}, iterated '
+        d = blk.impact_factor / it.impact_factor - 1.0
+        dm = blk.impact_factor_moment / it.impact_factor_moment - 1.0
+        ds = stag.impact_factor / it.impact_factor - 1.0
+        print(f'  {title}: block ({blk.config.solver.block_steps} steps) '
+              f'{blk.impact_factor:.6f}, staggered {stag.impact_factor:.6f}, iterated '
               f'{it.impact_factor:.6f} ({it.iterations / (len(it.t) - 1):.2f} exchanges per '
-              f'step): {100 * d:+.4f} % (moment-based {100 * dm:+.4f} %) [{wall:.2f} s]')
-        out['coupling'].append({'speed_kmh': kmh, 'staggered': stag.impact_factor,
+              f'step): block {100 * d:+.4f} % (moment-based {100 * dm:+.4f} %), staggered '
+              f'{100 * ds:+.4f} % [{wall:.2f} s]')
+        out['coupling'].append({'case': title, 'block': blk.impact_factor,
+                                'staggered': stag.impact_factor,
                                 'iterated': it.impact_factor, 'rel_diff': d,
-                                'rel_diff_moment': dm})
-    worst = max(abs(c['rel_diff']) for c in out['coupling'])
-    print(f'  largest difference {100 * worst:.4f} % (target within 0.5 %) '
-          f'[{"ok" if worst <= 0.005 else "MISSED"}]')
+                                'rel_diff_moment': dm, 'rel_diff_staggered': ds})
+    worst = max(max(abs(c['rel_diff']), abs(c['rel_diff_moment'])) for c in out['coupling'])
+    print(f'  largest difference of the block scheme {100 * worst:.4f} % (target within '
+          f'0.5 %) [{"ok" if worst <= 0.005 else "MISSED"}]')
     if opts.json:
         Path(opts.json).write_text(json.dumps(out, indent=2, default=float))
     return 0

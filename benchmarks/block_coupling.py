@@ -16,8 +16,11 @@ steppers, what such a scheme does to 1+IM against the fully coupled (iterated) s
 
 With ``passes`` > 1 the block is repeated with the forces of the previous pass in step 1 (the
 trucks restart from their saved state too): a Gauss-Seidel waveform relaxation, one round trip
-per pass.  Nothing here runs in the nodes; the figures say whether the scheme is worth a
-protocol.
+per pass.  One pass is what the core's ``solver.coupling: block`` runs
+(:func:`vbi_twin.core.kernels.run_block_steps`, the bridge and truck nodes across processes);
+this script, written before it, keeps the study of the passes.  (The core holds the static
+axle loads in the first block's prediction, this loop zeros: they differ only when a vehicle
+starts on a structure.)
 
     python benchmarks/block_coupling.py [--blocks 1 5 10 20] [--passes 1 2] [--speeds ...]
     python benchmarks/block_coupling.py --config config/la_son_tuy_loan.yaml fleet.yaml

@@ -2,11 +2,13 @@
 Launch the live twin with a full ROS 2 install: ``ros2 launch vbi_twin vbi_twin.launch.py``.
 
 Arguments: ``config`` (params file; default the case study in the package's share/config),
-``mode`` (lockstep | realtime), ``rate`` (realtime speed factor), ``truck_timeout`` (wall s)
-and ``impact_limit``.  One truck node simulates every vehicle of the configuration; the launch
-shuts down when the monitor has written its result.  Set ROS_AUTOMATIC_DISCOVERY_RANGE
-(e.g. LOCALHOST) in the environment as for any ROS 2 launch.  Without a ROS install (pip
-wheels only) use ``vbi-twin launch``, which also splits vehicles over several truck nodes.
+``mode`` (lockstep | realtime), ``rate`` (realtime speed factor), ``truck_timeout`` (wall s),
+``impact_limit`` and ``coupling`` (block | staggered: one bridge <-> truck exchange per
+``solver.block_steps`` steps, or per step).  One truck node simulates every vehicle of the
+configuration; the launch shuts down when the monitor has written its result.  Set
+ROS_AUTOMATIC_DISCOVERY_RANGE (e.g. LOCALHOST) in the environment as for any ROS 2 launch.
+Without a ROS install (pip wheels only) use ``vbi-twin launch``, which also splits vehicles
+over several truck nodes.
 """
 
 from launch import LaunchDescription
@@ -35,7 +37,11 @@ def generate_launch_description():
                               description='wall s after which a silent truck is dropped'),
         DeclareLaunchArgument('impact_limit', default_value='1.33',
                               description='1+IM above which the monitor warns'),
+        DeclareLaunchArgument('coupling', default_value='block',
+                              description='block (one exchange per solver.block_steps steps) '
+                                          'or staggered (one per step)'),
     ]
+    coupling = LaunchConfiguration('coupling')
     bridge = Node(
         package='vbi_twin', executable='bridge_node', name='vbi_bridge', output='screen',
         parameters=[config, {
@@ -44,15 +50,17 @@ def generate_launch_description():
             'truck_timeout': ParameterValue(LaunchConfiguration('truck_timeout'),
                                             value_type=float),
             'wait_for_subscribers': 1,
+            'solver.coupling': coupling,
         }])
     truck = Node(
         package='vbi_twin', executable='truck_node', name='vbi_truck_0', output='screen',
-        parameters=[config, {'wait_for_subscribers': 1}])
+        parameters=[config, {'wait_for_subscribers': 1, 'solver.coupling': coupling}])
     monitor = Node(
         package='vbi_twin', executable='monitor_node', name='vbi_monitor', output='screen',
         parameters=[config, {
             'impact_limit': ParameterValue(LaunchConfiguration('impact_limit'),
                                            value_type=float),
+            'solver.coupling': coupling,
         }])
     stop_with_monitor = RegisterEventHandler(OnProcessExit(
         target_action=monitor,

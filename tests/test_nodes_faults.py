@@ -37,9 +37,10 @@ TWO = """
                        stiffness: [500000.0], damping: [0.0]}}
 """
 
-# Publishes four bad /vbi/axles messages (for the bridge) and three bad /vbi/steps blocks (for
-# the monitor) once the run is 0.3 s in, then records the last bridge and monitor statuses seen
-# on /diagnostics until the bridge reports 'finished'.
+# Publishes four bad /vbi/axles messages (for the bridge; /vbi/axles/block messages with the
+# block coupling) and three bad /vbi/steps blocks (for the monitor) once the run is 0.3 s in,
+# then records the last bridge and monitor statuses seen on /diagnostics until the bridge
+# reports 'finished'.
 INJECTOR = r'''
 import json, math, sys, time
 import rclpy
@@ -49,11 +50,14 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-out = sys.argv[1]
+out, coupling = sys.argv[1], sys.argv[2]
 rclpy.init()
 node = Node('fault_injector')
 qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
-pub = node.create_publisher(JointState, '/vbi/axles', qos)
+if coupling == 'block':
+    pub = node.create_publisher(Float64MultiArray, '/vbi/axles/block', qos)
+else:
+    pub = node.create_publisher(JointState, '/vbi/axles', qos)
 pub_steps = node.create_publisher(Float64MultiArray, '/vbi/steps', qos)
 seen = {'t': 0.0, 'status': {}, 'finished': False}
 
@@ -77,6 +81,16 @@ def axles(name, ns, x, v, f):
     msg.position, msg.velocity, msg.effort = [x], [v], [f]
     return msg
 
+def axle_block(k0, axle, x, v, f):
+    # one state row of one axle: header k0, 1 state row, the fleet axle index
+    msg = Float64MultiArray()
+    msg.layout.dim = [MultiArrayDimension(label='step', size=1, stride=3),
+                      MultiArrayDimension(label='axle', size=1, stride=3),
+                      MultiArrayDimension(label='x,dx/dt,f', size=3, stride=3)]
+    msg.layout.data_offset = 3
+    msg.data = [float(k0), 1.0, float(axle), x, v, f]
+    return msg
+
 def steps(k, deck_w, columns=12):
     # one row: k, 9 midspan values, x and f of the one axle (12 columns)
     msg = Float64MultiArray()
@@ -94,6 +108,11 @@ bad = [
     axles('sprung_mass/0', 0, 0.0, 0.0, -11772.0),
     axles('ghost/0', 0, 0.0, 0.0, 11772.0),
     axles('sprung_mass/0', 10**6, 0.01, 10.0, 11772.0),
+] if coupling != 'block' else [
+    axle_block(int(seen['t'] * 1e3), 0, math.nan, 10.0, 1e4),
+    axle_block(0, 0, 0.0, 0.0, -11772.0),
+    axle_block(0, 7, 0.0, 0.0, 11772.0),
+    axle_block(1, 0, 0.01, 10.0, 11772.0),
 ]
 for msg in bad:
     pub.publish(msg)
@@ -190,14 +209,22 @@ def node_pids(launch):
     return {n: launch.pid(n) for n in re.findall(r'started (\w+) \(pid', ''.join(launch.lines))}
 
 
-def test_bad_messages_rejected_counted_and_reported(ros_domain_id, tmp_path):
+def block(sets):
+    """Return ``sets`` with the launch's default coupling (blocks of 20 steps)."""
+    return [*sets, 'solver.coupling=block', 'solver.block_steps=20']
+
+
+@pytest.mark.parametrize('coupling', ['staggered', 'block'])
+def test_bad_messages_rejected_counted_and_reported(ros_domain_id, tmp_path, coupling):
     script = tmp_path / 'inject.py'
     script.write_text(INJECTOR)
     seen_file = tmp_path / 'seen.json'
-    run = Launch(['--config', YANG, '--set', SHORT[0], '--mode', 'realtime'], ros_domain_id)
+    run = Launch(['--config', YANG, '--set', SHORT[0], '--mode', 'realtime', '--coupling',
+                  coupling], ros_domain_id)
     env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain_id),
                ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
-    injector = subprocess.Popen([sys.executable, str(script), str(seen_file)], env=env)
+    injector = subprocess.Popen([sys.executable, str(script), str(seen_file), coupling],
+                                env=env)
     try:
         rc, res, err = run.finish()
         injector.wait(timeout=30)
@@ -214,7 +241,8 @@ def test_bad_messages_rejected_counted_and_reported(ros_domain_id, tmp_path):
         assert tw['monitor_rejected'][reason] == 1, (reason, tw['monitor_rejected'])
     assert sum(tw['monitor_rejected'].values()) == len(MONITOR_REASONS)
     # the twin kept running, undisturbed: realtime lockstep gives the in-process numbers
-    ref = simulate(load_config(YANG, SHORT)).summary()
+    ref = simulate(load_config(YANG, SHORT if coupling == 'staggered' else block(SHORT)))
+    ref = ref.summary()
     assert res['steps'] == ref['steps']
     assert res['impact_factor'] == pytest.approx(ref['impact_factor'], rel=1e-9)
     assert tw['mode'] == 'realtime' and tw['lag_ms']['n'] == ref['steps'] + 1
@@ -313,7 +341,7 @@ def test_stopped_monitor_holds_the_twin_back_and_nobody_is_dropped(ros_domain_id
     assert rc == 0, err
     tw = res['twin']
     assert tw['dropped'] == [] and tw['complete'], err
-    ref = simulate(load_config(YANG, [long_run])).summary()
+    ref = simulate(load_config(YANG, block([long_run]))).summary()
     assert res['steps'] == ref['steps']
     assert res['impact_factor'] == pytest.approx(ref['impact_factor'], rel=1e-9)
 

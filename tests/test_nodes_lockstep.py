@@ -66,11 +66,19 @@ def assert_same_run(res, hist_dir, ref):
         assert float(np.max(np.abs(a - b))) <= REL * scale, name
 
 
-def test_lockstep_sprung_mass_equals_simulate(ros_domain_id, tmp_path):
-    sets = ['--set', 'solver.free_vibration=0.2']
-    rc, res, err = launch(['--config', YANG, *sets, '--out', str(tmp_path)], ros_domain_id)
+def block(sets):
+    """Return ``sets`` with the launch's default coupling (blocks of 20 steps)."""
+    return [*sets, 'solver.coupling=block', 'solver.block_steps=20']
+
+
+@pytest.mark.parametrize('coupling', ['staggered', 'block'])
+def test_lockstep_sprung_mass_equals_simulate(ros_domain_id, tmp_path, coupling):
+    sets = ['solver.free_vibration=0.2']
+    rc, res, err = launch(['--config', YANG, '--set', sets[0], '--coupling', coupling,
+                           '--out', str(tmp_path)], ros_domain_id)
     assert rc == 0, err
-    ref = simulate(load_config(YANG, ['solver.free_vibration=0.2']))
+    ref = simulate(load_config(YANG, sets if coupling == 'staggered' else block(sets)))
+    assert ref.config.solver.coupling == coupling == res['config']['solver']['coupling']
     assert_same_run(res, tmp_path, ref)
     tw = res['twin']
     assert tw['complete'] and tw['mode'] == 'lockstep'
@@ -81,9 +89,14 @@ def test_lockstep_sprung_mass_equals_simulate(ros_domain_id, tmp_path):
     assert tw['crossings'][0]['impact_factor'] == pytest.approx(res['impact_factor'], rel=1e-15)
     # an exchange with the truck only while it is on the beam (x <= 25 m + margin at 10 m/s):
     # the steps of free vibration after it has left need no round trip
-    assert tw['round_trip_ms']['n'] == tw['steps_exchanged']
     on_beam = int((25.0 + 0.5 + 4 * 10.0 * 1e-3) / (10.0 * 1e-3))
-    assert on_beam - 2 <= tw['steps_exchanged'] <= on_beam + 2 < res['steps']
+    if coupling == 'staggered':
+        assert tw['round_trip_ms']['n'] == tw['steps_exchanged']
+        assert on_beam - 2 <= tw['steps_exchanged'] <= on_beam + 2 < res['steps']
+    else:       # whole blocks of 20 steps, one round trip each
+        assert tw['steps_exchanged'] == 20 * tw['round_trip_ms']['n']
+        assert on_beam - 2 <= tw['steps_exchanged'] <= on_beam + 40 < res['steps']
+        assert res['iterations'] == -(-res['steps'] // 20)
     nodes = tw['nodes']
     assert set(nodes) == {'vbi_bridge', 'vbi_truck_0', 'vbi_monitor'}
     assert all(n['exit_code'] == 0 for n in nodes.values()), (nodes, err)
@@ -104,7 +117,7 @@ def test_lockstep_platoon_on_two_truck_nodes_equals_simulate(ros_domain_id, tmp_
         args += ['--set', s]
     rc, res, err = launch(args, ros_domain_id)
     assert rc == 0, err
-    cfg = load_config([CASE, str(platoon)], sets)
+    cfg = load_config([CASE, str(platoon)], block(sets))
     assert [v.name for v in cfg.vehicles] == ['lead', 'middle', 'last']
     ref = simulate(cfg)
     assert_same_run(res, tmp_path / 'out', ref)
@@ -154,7 +167,7 @@ def test_lockstep_two_crossings_match_simulate(ros_domain_id, tmp_path):
     rc, res, err = launch(['--config', YANG, '--config', str(two), '--set', sets[0]],
                           ros_domain_id)
     assert rc == 0, err
-    cfg = load_config([YANG, str(two)], sets)
+    cfg = load_config([YANG, str(two)], block(sets))
     ref = simulate(cfg)
     windows = crossing_windows(ref, (0.0, 25.0), 0.2)
     crossings = res['twin']['crossings']

@@ -22,7 +22,7 @@ from vbi_twin.commands.launch import (child_env, nested, plan_nodes, split_vehic
                                       write_params)
 from vbi_twin.core.config import VbiConfig
 from vbi_twin.core.errors import ConfigError
-from vbi_twin.io.config import load_config
+from vbi_twin.io.config import load_config, to_params
 from vbi_twin.nodes import messages as m
 from vbi_twin.nodes.sinks import MemorySink, open_sinks
 
@@ -188,6 +188,7 @@ def test_launch_file_matches_the_nodes():
         assert package == 'vbi_twin'
         assert f'{exe} = vbi_twin.nodes.{exe}:main' in setup
         known = {s.name for s in (*COMMON_SETTINGS, *settings[exe])}
+        known |= set(to_params(VbiConfig()))         # configuration keys (solver.coupling)
         assert set(params) <= known, (exe, set(params) - known)
     assert nodes['truck_node'][1] == 'vbi_truck_0'
 

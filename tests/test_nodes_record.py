@@ -31,5 +31,6 @@ def test_launch_records_every_step(tmp_path):
                 assert len(msg.position) == 1 and msg.effort[0] > 0.0
     assert counts.get('/vbi/axles', 0) >= 0.99 * steps
     assert counts.get('/vbi/axles/next', 0) >= 0.99 * steps
-    assert counts.get('/clock', 0) >= 0.99 * steps
+    # /clock once per exchange: a block of 20 steps (the launch's default coupling)
+    assert counts.get('/clock', 0) >= 0.99 * steps / 20
     assert counts.get('/vbi/midspan', 0) >= 0.99 * steps

@@ -111,6 +111,50 @@ def test_stepper_reproduces_compiled_driver_and_iterated_scheme_agrees():
     assert abs(it.impact_factor - res.impact_factor) / res.impact_factor < 5e-3
 
 
+def test_block_coupling_k1_is_staggered_and_stays_close_to_the_iterated_scheme():
+    cfg = dataclasses.replace(_case(free_vibration=0.3), slab=SlabConfig(length=4.0))
+    stag = simulate(cfg)
+    solver = cfg.solver
+    one = simulate(dataclasses.replace(cfg, solver=dataclasses.replace(
+        solver, coupling='block', block_steps=1)))
+    assert np.array_equal(one.deck_mid, stag.deck_mid) and one.iterations == stag.iterations
+    it = simulate(dataclasses.replace(cfg, solver=dataclasses.replace(solver,
+                                                                      coupling='iterated')))
+    for k in (10, 20, 50):
+        blk = simulate(dataclasses.replace(cfg, solver=dataclasses.replace(
+            solver, coupling='block', block_steps=k)))
+        assert blk.iterations == -(-(len(blk.t) - 1) // k)
+        assert 0.0 < abs(blk.impact_factor / it.impact_factor - 1.0) < 5e-3, k
+        assert abs(blk.impact_factor_moment / it.impact_factor_moment - 1.0) < 5e-3, k
+
+
+def test_block_steppers_reproduce_the_compiled_block_driver():
+    """The nodes' path (predict, vehicle block, structure block) is the in-process one."""
+    cfg = dataclasses.replace(_case(free_vibration=0.2, coupling='block', block_steps=7),
+                              slab=SlabConfig(length=4.0))
+    model = build_model(cfg)
+    res = simulate(cfg, model)
+    cs = CoupledStepper(model)
+    br, fl = cs.bridge, cs.fleet
+    x_prev, f_hold = cs.x, model.fleet.static_loads.copy()
+    w, k = [0.0], 0
+    while k < model.n_steps:
+        kin = [fl.kinematics((k + j) * model.dt)
+               for j in range(1, min(7, model.n_steps - k) + 1)]
+        xs, xds = np.array([a for a, _ in kin]), np.array([b for _, b in kin])
+        surf = br.predict_surfaces(xs, xds, x_prev, f_hold)
+        assert np.array_equal(surf[0], br.surface(xs[0], xds[0], x_prev))
+        fs = fl.step_block(surf)
+        us, _ = br.step_block(xs, fs)
+        for u in us:            # the deck midspan at each step of the block
+            here = br.u
+            br.u = u
+            w.append(br.displacement_at(model.deck_mid))
+            br.u = here
+        x_prev, f_hold, k = xs[-1], fs[-1], k + len(kin)
+    assert np.max(np.abs(np.array(w) - res.deck_mid)) <= 1e-12 * np.max(np.abs(res.deck_mid))
+
+
 def test_pure_python_kernels_match_compiled():
     code = (
         'import json, numpy as np\n'
@@ -118,13 +162,21 @@ def test_pure_python_kernels_match_compiled():
         'assert not jit.ENABLED\n'
         'from vbi_twin.core.simulate import simulate\n'
         "r = simulate(validation.yang_config('sprung_mass', free_vibration=0.0))\n"
-        'print(json.dumps(r.deck_mid[::50].tolist()))\n')
+        'from vbi_twin.core.config import with_overrides\n'
+        "b = simulate(with_overrides(validation.yang_config('sprung_mass', free_vibration=0.0),"
+        " {'solver.coupling': 'block', 'solver.block_steps': 20}))\n"
+        'print(json.dumps([r.deck_mid[::50].tolist(), b.deck_mid[::50].tolist()]))\n')
     env = dict(os.environ, VBI_TWIN_NO_JIT='1')
     out = subprocess.run([sys.executable, '-c', code], env=env, capture_output=True, text=True,
                          timeout=600, check=True)
-    pure = np.array(json.loads(out.stdout))
-    jit = simulate(validation.yang_config('sprung_mass', free_vibration=0.0)).deck_mid[::50]
+    pure, pure_block = (np.array(a) for a in json.loads(out.stdout))
+    cfg = validation.yang_config('sprung_mass', free_vibration=0.0)
+    jit = simulate(cfg).deck_mid[::50]
     assert np.max(np.abs(pure - jit)) <= 1e-12 * np.max(np.abs(jit))
+    jit_block = simulate(dataclasses.replace(cfg, solver=dataclasses.replace(
+        cfg.solver, coupling='block', block_steps=20))).deck_mid[::50]
+    assert np.max(np.abs(pure_block - jit_block)) <= 1e-12 * np.max(np.abs(jit_block))
+    assert not np.array_equal(jit_block, jit)
 
 
 def test_joint_kinks_make_point_contact_forces_step_dependent_and_patch_fixes_it():

@@ -40,7 +40,7 @@ from typing import Any, Dict, List, Optional
 import yaml
 
 from vbi_twin.commands.common import add_config_args, config_from_args, config_json, print_json
-from vbi_twin.core.config import VbiConfig
+from vbi_twin.core.config import VbiConfig, with_overrides
 from vbi_twin.core.errors import ConfigError
 from vbi_twin.core.slots import MAX_AXLES
 from vbi_twin.io.config import from_params, to_params
@@ -76,6 +76,11 @@ def register(sub: argparse._SubParsersAction) -> None:
                         'paced to the wall clock x --rate')
     p.add_argument('--rate', type=float, default=1.0,
                    help='realtime mode: simulated seconds per wall second (default 1)')
+    p.add_argument('--coupling', choices=('block', 'staggered'),
+                   help='coupling the nodes run, overriding the configuration\'s '
+                        'solver.coupling (a --set solver.coupling=... wins): block = one '
+                        'bridge <-> truck exchange per solver.block_steps steps (default; '
+                        "'staggered' for a traffic feed), staggered = one per step")
     p.add_argument('--trucks', type=int, default=1, metavar='N',
                    help='number of truck nodes; the vehicles are split among them (default 1)')
     p.add_argument('--json', action='store_true', help='print one JSON object')
@@ -155,6 +160,8 @@ def resolve_config(args: argparse.Namespace) -> VbiConfig:
 
     The configuration goes through its ROS-parameter form (as the nodes see it), and the
     structural model is built once so that bad values fail here, before any node starts.
+    ``solver.coupling`` becomes ``--coupling`` (default ``'block'``, ``'staggered'`` for a
+    traffic feed) unless a ``--set solver.coupling=...`` gives it.
 
     Raises
     ------
@@ -162,11 +169,19 @@ def resolve_config(args: argparse.Namespace) -> VbiConfig:
         For a bad value, an iterated coupling or a vehicle name that is no ROS name.
 
     """
-    cfg = from_params(to_params(config_from_args(args)))
-    if cfg.solver.coupling != 'staggered':
+    cfg = config_from_args(args)
+    explicit = any(o.split('=', 1)[0].strip() == 'solver.coupling'
+                   for o in (getattr(args, 'overrides', None) or []))
+    if not explicit and cfg.solver.coupling != 'iterated':
+        traffic = getattr(args, 'traffic', None) or getattr(args, 'traffic_topic', None)
+        chosen = getattr(args, 'coupling', None) or ('staggered' if traffic else 'block')
+        cfg = with_overrides(cfg, {'solver.coupling': chosen})
+    cfg = from_params(to_params(cfg))
+    if cfg.solver.coupling == 'iterated':
         raise ConfigError('solver.coupling', cfg.solver.coupling,
-                          "'staggered' for `vbi-twin launch` (the nodes exchange once per step;"
-                          " run the iterated scheme in-process with `vbi-twin crossing`)")
+                          "'staggered' or 'block' for `vbi-twin launch` (the nodes exchange once"
+                          " per step or per block; run the iterated scheme in-process with "
+                          "`vbi-twin crossing`)")
     for v in cfg.vehicles:
         if not _NAME.match(v.name):
             raise ConfigError(f'vehicles.{v.name}', v.name,
@@ -184,13 +199,16 @@ def traffic_config(cfg: VbiConfig, args: argparse.Namespace) -> VbiConfig:
     Raises
     ------
     ConfigError
-        For a missing feed, a live source without ``--duration``, bad slot counts or more
-        than one truck node.
+        For a missing feed, a live source without ``--duration``, bad slot counts, more
+        than one truck node or the block coupling.
 
     """
     feed, topic = getattr(args, 'traffic', None), getattr(args, 'traffic_topic', None)
     if not feed and not topic:
         return cfg
+    if cfg.solver.coupling == 'block':
+        raise ConfigError('solver.coupling', cfg.solver.coupling,
+                          "'staggered' with a traffic feed")
     if args.trucks != 1:
         raise ConfigError('--trucks', args.trucks, '1 with a traffic feed (one node reads it)')
     from vbi_twin.core.slots import plan_slots, slot_vehicles
@@ -542,7 +560,9 @@ def collect_result(cfg: VbiConfig, nodes: List[NodeSpec], args: argparse.Namespa
         'steps_exchanged': br.get('steps_exchanged'),
         'silent_truck_waits': br.get('silent_truck_waits'),
         'lag_ms': br.get('lag_ms'),
+        'exchange_lag_ms': br.get('exchange_lag_ms'),
         'late_steps': br.get('late_steps'),
+        'steps_per_exchange': br.get('steps_per_exchange'),
         'truck_nodes': {s.name: s.settings.get('vehicle_subset') for s in nodes
                         if s.module == 'truck_node'},
         'nodes': {s.name: {'pid': s.pid, 'exit_code': s.exit_code,
@@ -576,15 +596,21 @@ def _print_text(res: Dict[str, Any], limit: float) -> None:
         lines.append('no result from the monitor')
     rt = tw.get('round_trip_ms') or {}
     if res.get('steps') is not None and res.get('wall_s'):
+        per = tw.get('steps_per_exchange') or 1
         lines.append(f'{tw["mode"]}: {res["steps"]} steps in {res["wall_s"]:.3f} s wall '
                      f'({tw["realtime_factor"]:.2f} x real time), '
-                     f'{tw.get("steps_exchanged")} with trucks on the corridor; surface -> '
-                     f'truck -> bridge round trip median '
+                     f'{tw.get("steps_exchanged")} with trucks on the corridor; '
+                     + (f'{per} steps per exchange; ' if per > 1 else '')
+                     + 'surface -> truck -> bridge round trip median '
                      f'{rt.get("median", float("nan")):.3f} ms, p99 '
                      f'{rt.get("p99", float("nan")):.3f} ms')
     if tw.get('lag_ms'):
         lines.append(f'lag behind the wall clock: median {tw["lag_ms"]["median"]:.3f} ms, '
                      f'p99 {tw["lag_ms"]["p99"]:.3f} ms, worst {tw["lag_ms"]["max"]:.3f} ms')
+        ex = tw.get('exchange_lag_ms')
+        if ex and (tw.get('steps_per_exchange') or 1) > 1:
+            lines.append(f'  of the last step of each exchange: median {ex["median"]:.3f} ms, '
+                         f'p99 {ex["p99"]:.3f} ms, worst {ex["max"]:.3f} ms')
     for d in tw['dropped']:
         lines.append(f'dropped truck {d["truck"]} after step {d["last_step"]}: {d["reason"]}')
     rej = {k: v for k, v in tw['rejected'].items() if v}

@@ -371,7 +371,13 @@ class SolverConfig:
         Time (s) simulated after the last axle leaves the deck.
     coupling : str
         ``'staggered'``: one exchange per step (the scheme the ROS graph runs);
-        ``'iterated'``: exchanges repeated to convergence (fully coupled).
+        ``'iterated'``: exchanges repeated to convergence (fully coupled);
+        ``'block'``: one exchange per ``block_steps`` steps (the structure predicts the block
+        with the contact forces held, the vehicles step it, the structure retakes it with
+        their forces; :func:`vbi_twin.core.kernels.run_block_steps`).  ``block_steps = 1`` is
+        the staggered scheme.
+    block_steps : int
+        Steps per exchange of the ``'block'`` coupling.
     tolerance : float
         Relative convergence tolerance on the contact forces for ``'iterated'``.
     max_iterations : int
@@ -390,6 +396,7 @@ class SolverConfig:
     dt: float = 1e-3
     free_vibration: float = 1.0
     coupling: str = 'staggered'
+    block_steps: int = 20
     tolerance: float = 1e-10
     max_iterations: int = 50
     damping_ratios: Tuple[float, float] = (0.0, 0.0)
@@ -402,7 +409,8 @@ class SolverConfig:
     def __post_init__(self) -> None:
         _check_range('solver.dt', self.dt, 0.0, 1e-3, lo_open=True)
         _check_range('solver.free_vibration', self.free_vibration, 0.0, 600.0)
-        _check_choice('solver.coupling', self.coupling, ('staggered', 'iterated'))
+        _check_choice('solver.coupling', self.coupling, ('staggered', 'iterated', 'block'))
+        _check_int('solver.block_steps', self.block_steps, 1, 1000)
         _check_range('solver.tolerance', self.tolerance, 0.0, 1e-2, lo_open=True)
         _check_int('solver.max_iterations', self.max_iterations, 1, 10000)
         object.__setattr__(self, 'damping_ratios', tuple(self.damping_ratios))

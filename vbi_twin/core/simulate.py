@@ -150,11 +150,16 @@ def simulate(cfg: VbiConfig, model: Optional[Model] = None) -> Result:
     out_s[0] = z[:, 0]
     sv = cfg.solver
     t0 = time.perf_counter()
-    done, iters = kernels.run_steps(
-        asm.geo, asm.edofs, pa.prof, pa.amp, pa.wn, pa.ph, pa.kinks, sm.m_kernel, sm.c_kernel,
-        sm.k_eff_kernel, sm.nm, model.fleet.veh, model.fleet.kin, u, v, a, z, 0, n,
-        sv.coupling == 'iterated', sv.tolerance, sv.max_iterations, rec_n, rec_d, rec_w,
-        out_x[1:], out_f[1:], out_z[1:], out_s[1:], out_rec[1:])
+    common = (asm.geo, asm.edofs, pa.prof, pa.amp, pa.wn, pa.ph, pa.kinks, sm.m_kernel,
+              sm.c_kernel, sm.k_eff_kernel, sm.nm, model.fleet.veh, model.fleet.kin, u, v, a, z)
+    outs = (out_x[1:], out_f[1:], out_z[1:], out_s[1:], out_rec[1:])
+    if sv.coupling == 'block':
+        done, iters = kernels.run_block_steps(*common, out_f[0].copy(), 0, n, sv.block_steps,
+                                              rec_n, rec_d, rec_w, *outs)
+    else:
+        done, iters = kernels.run_steps(*common, 0, n, sv.coupling == 'iterated',
+                                        sv.tolerance, sv.max_iterations, rec_n, rec_d, rec_w,
+                                        *outs)
     wall = time.perf_counter() - t0
     if done < n:
         raise DivergenceError(f'the state became non-finite at step {done} '

@@ -99,6 +99,38 @@ class BridgeStepper:
                         np.ascontiguousarray(xprev, dtype=float), self.dt, out, *self._b.args())
         return out
 
+    def predict_surfaces(self, xs: np.ndarray, xdots: np.ndarray, xprev: np.ndarray,
+                         f: np.ndarray) -> np.ndarray:
+        """
+        Surface states of the next ``K`` steps with the contact forces ``f`` held (block coupling).
+
+        Parameters
+        ----------
+        xs, xdots : ndarray, shape (K, n_axles)
+            Axle positions (m) and velocities (m/s) at steps ``t + dt .. t + K dt``.
+        xprev : ndarray, shape (n_axles,)
+            Positions at the current time.
+        f : ndarray, shape (n_axles,)
+            Contact forces (N, compression +) held over the block.
+
+        Returns
+        -------
+        ndarray, shape (K, n_axles, 4)
+            ``(s, ds/dt, d2s/dt2, ds/dx)`` per step and axle; row 0 equals :meth:`surface`.
+            The state is not changed (:func:`vbi_twin.core.kernels.predict_surfaces`).
+
+        """
+        xs = np.ascontiguousarray(xs, dtype=float)
+        out = np.zeros(xs.shape + (4,))
+        sm, pa = self.sm, self.pa
+        kernels.predict_surfaces(sm.asm.geo, sm.asm.edofs, pa.prof, pa.amp, pa.wn, pa.ph,
+                                 pa.kinks, sm.m_kernel, sm.c_kernel, sm.k_eff_kernel, sm.nm,
+                                 self.u, self.v, self.a, xs,
+                                 np.ascontiguousarray(xdots, dtype=float),
+                                 np.ascontiguousarray(xprev, dtype=float),
+                                 np.ascontiguousarray(f, dtype=float), out)
+        return out
+
     def step(self, x: np.ndarray, f: np.ndarray) -> None:
         """Advance the structures one step with contact forces ``f`` (N, down) at ``x`` (m)."""
         self._load[:] = 0.0
@@ -112,6 +144,31 @@ class BridgeStepper:
         self._next = [self.u, self.v, self.a]
         self.u, self.v, self.a = u1, v1, a1
         self.step_index += 1
+
+    def step_block(self, xs: np.ndarray, fs: np.ndarray) -> tuple:
+        """
+        Advance the structures ``K`` steps with forces ``fs`` (N, down) at ``xs`` (m).
+
+        Parameters
+        ----------
+        xs, fs : ndarray, shape (K, n_axles)
+            Axle positions and contact forces of the steps.
+
+        Returns
+        -------
+        (us, vs) : tuple of ndarray, shape (K, n_free)
+            Displacements and velocities reached at each step.
+
+        """
+        xs = np.ascontiguousarray(xs, dtype=float)
+        us = np.empty((xs.shape[0], self.u.shape[0]))
+        vs = np.empty_like(us)
+        sm = self.sm
+        kernels.structure_steps(sm.asm.geo, sm.asm.edofs, self.pa.prof[4], sm.m_kernel,
+                                sm.c_kernel, sm.k_eff_kernel, sm.nm, self.u, self.v, self.a,
+                                xs, np.ascontiguousarray(fs, dtype=float), us, vs)
+        self.step_index += xs.shape[0]
+        return us, vs
 
     def displacement_at(self, x: float, side: int = 1, order: int = 0) -> float:
         """Return the structural displacement (m) or its ``order``-th x-derivative at ``x``."""
@@ -163,6 +220,17 @@ class FleetStepper:
                              self._z1)
         self.z, self._z1 = self._z1, self.z
         return f
+
+    def step_block(self, surfs: np.ndarray) -> np.ndarray:
+        """
+        Advance all axles ``K`` steps on the surfaces ``surfs`` (shape (K, n_axles, 4)).
+
+        Returns the contact forces (N), shape (K, n_axles).
+        """
+        surfs = np.ascontiguousarray(surfs, dtype=float)
+        fs = np.zeros(surfs.shape[:2])
+        kernels.vehicle_steps(self.fleet.veh, self.z, surfs, self.nm, fs, np.zeros_like(fs))
+        return fs
 
 
 class CoupledStepper:

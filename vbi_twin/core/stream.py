@@ -717,7 +717,7 @@ class TrafficStream:
     Raises
     ------
     ConfigError
-        For an unknown engine, or the step engine with iterated coupling.
+        For an unknown engine, the step engine with iterated coupling, or block coupling.
 
     """
 
@@ -730,6 +730,9 @@ class TrafficStream:
         if engine == 'step' and cfg.solver.coupling != 'staggered':
             raise ConfigError('solver.coupling', cfg.solver.coupling,
                               "'staggered' with the step engine")
+        if cfg.solver.coupling == 'block':
+            raise ConfigError('solver.coupling', cfg.solver.coupling,
+                              "'staggered' or 'iterated' for a traffic stream")
         if not (isinstance(max_segment_steps, int) and max_segment_steps >= 1):
             raise ConfigError('max_segment_steps', max_segment_steps, 'an integer >= 1')
         if not (isinstance(limit, (int, float)) and math.isfinite(limit) and limit > 0):

@@ -19,6 +19,23 @@ which is exactly the sequence of :class:`vbi_twin.core.stepper.CoupledStepper` (
 scheme of ``simulate()``), so a lockstep run reproduces ``vbi-twin crossing`` to round-off.
 The kinematics are announced two steps ahead so that they are never on the critical path.
 
+Block protocol (``solver.coupling: block``, one round trip per block of ``K =
+solver.block_steps`` steps; block ``b`` holds the steps ``b K + 1 .. (b + 1) K``; messages
+in :mod:`vbi_twin.nodes.exchange_block`)::
+
+    truck  -> /vbi/axles/block    state t_0 (static loads) + kinematics t_1 .. t_K
+    loop over the blocks (k = b K):
+      bridge: surf = predict_surfaces(x_k+1..k+K, f_k)  (K steps on scratch state, f held)
+      bridge -> /vbi/surface/block  t_k+1 .. t_k+K
+      truck:  f = fleet.step_block(surf)                (sprung masses to t_k+K)
+      truck  -> /vbi/axles/block    states t_k+1 .. t_k+K + kinematics of the next block
+      bridge: step_block(x, f)                          (structure to t_k+K)
+      bridge -> /vbi/surface/block of the next block, then the outputs of the K steps
+
+which is :func:`vbi_twin.core.kernels.run_block_steps` (``simulate()`` with the same
+configuration) step for step.  The per-step topics of the staggered protocol are then
+published only while something (a recorder) reads them.
+
 Steps at which no vehicle is on (or near) the corridor
 (:func:`vbi_twin.core.engagement.engaged_vehicles`) need no exchange: the bridge publishes no
 surface for them and the truck nodes, which compute the road under their wheels themselves,
@@ -48,9 +65,11 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from vbi_twin.core.engagement import corridor_extent, engaged_vehicles
+from vbi_twin.core.errors import ConfigError
 from vbi_twin.core.impact import operator_vector
 from vbi_twin.core.model import build_model
 from vbi_twin.core.stepper import BridgeStepper
+from vbi_twin.nodes import exchange_block as eb
 from vbi_twin.nodes import messages as m
 from vbi_twin.nodes import step_block as sb
 from vbi_twin.nodes.params import choice, flag, integer, number, Setting
@@ -90,12 +109,15 @@ class BridgeNode(TwinNode):
                 'to wait for before step 0, on top of wait_for_subscribers', integer(0, 1000)),
         Setting('shape_period', 0.02, 'sim s between deflected-shape and slope messages '
                 '(0: every step)', number(0.0)),
-        Setting('clock_period', 0.0, 'sim s between /clock messages (0: every step)',
+        Setting('clock_period', 0.0, 'sim s between /clock messages (0: at every exchange, '
+                'i.e. every step, or every block of the block coupling)',
                 number(0.0)),
         Setting('steps_period', 0.01, 'sim s of steps per /vbi/steps message, the monitor\'s '
                 'input (0: one step per message)', number(0.0, 10.0)),
         Setting('diagnostics_period', 1.0, 'wall s between /diagnostics messages',
                 number(0.0, lo_open=True)),
+        Setting('ack_timeout', 30.0, 'wall s to wait at the end for the readers (monitor, '
+                'recorders) to acknowledge the last samples', number(0.0)),
         Setting('exit_when_done', True, 'exit after the last step', flag),
     )
 
@@ -103,6 +125,13 @@ class BridgeNode(TwinNode):
         super().__init__('vbi_bridge')
         s = self.settings
         self.realtime = s['mode'] == 'realtime'
+        coupling = self.cfg.solver.coupling
+        if coupling == 'iterated':
+            raise ConfigError('solver.coupling', coupling, "'staggered' or 'block' for the nodes "
+                              '(run the iterated scheme in-process)')
+        #: block coupling: one exchange per K steps (K = 1 with the per-step protocol)
+        self.blocks = coupling == 'block'
+        self.K = self.cfg.solver.block_steps if self.blocks else 1
         model = build_model(self.cfg)
         self.model = model
         self.warm_up(model)
@@ -138,8 +167,11 @@ class BridgeNode(TwinNode):
         self.dropped: Dict[int, int] = {}
         self.drop_reason: Dict[int, str] = {}
         # step -> (x, f) and step -> (x, xdot) over all axles of the fleet (NaN: not received)
+        # (block coupling: under the block's last step, one row per step of the block)
         self.states: Dict[int, Tuple[np.ndarray, np.ndarray]] = {}
         self.plans: Dict[int, Tuple[np.ndarray, np.ndarray]] = {}
+        self._all_axles = np.arange(nax)
+        self._groups: Dict[bytes, m.AxleGroup] = {}
         self._set_active()
         self._probes = self._probe_rows()
         self._shapes = self._shape_index()
@@ -159,7 +191,8 @@ class BridgeNode(TwinNode):
         self.round_trip = np.full(self.n_steps + 1, np.nan)
         self.lag = np.full(self.n_steps + 1, np.nan)
         self._rt_k = -1
-        self._clock_every = max(1, int(round(s['clock_period'] / self.dt)))
+        self._clock_every = (max(1, int(round(s['clock_period'] / self.dt)))
+                             if s['clock_period'] > 0 else 0)
         self._shape_every = max(1, int(round(s['shape_period'] / self.dt)))
         self.failed = ''
         self.events: List[str] = []
@@ -169,11 +202,8 @@ class BridgeNode(TwinNode):
         # /vbi/steps: the midspan columns of the structures in the model, and the block
         self._mid_cols = np.array([sb.midspan_column(n) - 1 for n in self._probes[0]],
                                   dtype=np.int64)
-        self._mid_row = np.full(sb.X0 - 1, np.nan)
-        self._axle_nan = np.full(nax, np.nan)
         self.block = sb.StepBlockWriter(nax, int(round(s['steps_period'] / self.dt)))
         self.reader = m.JointStateReader()
-        self.msg_clock = Clock()
         self.pub_surface = self.create_publisher(JointState, m.SURFACE, m.EXCHANGE_QOS)
         self.pub_slope = self.create_publisher(JointState, m.SURFACE_SLOPE, m.SLOW_QOS)
         self.pub_mid = self.create_publisher(JointState, m.MIDSPAN, m.STEP_QOS)
@@ -183,16 +213,24 @@ class BridgeNode(TwinNode):
         self.pub_shape = {name: self.create_publisher(m.PolygonStamped, m.shape_topic(name),
                                                       m.SLOW_QOS)
                           for name in self._shapes}
-        self.create_subscription(JointState, m.AXLES, self._on_axles, m.STEP_QOS, raw=True)
-        self.create_subscription(JointState, m.AXLES_NEXT, self._on_next, m.STEP_QOS,
-                                 raw=True)
+        if self.blocks:
+            self.pub_surface_block = self.create_publisher(Float64MultiArray, m.SURFACE_BLOCK,
+                                                           m.EXCHANGE_QOS)
+            self.create_subscription(Float64MultiArray, m.AXLES_BLOCK, self._on_axles_block,
+                                     m.STEP_QOS)
+        else:
+            self.create_subscription(JointState, m.AXLES, self._on_axles, m.STEP_QOS,
+                                     raw=True)
+            self.create_subscription(JointState, m.AXLES_NEXT, self._on_next, m.STEP_QOS,
+                                     raw=True)
         self.create_subscription(m.DiagnosticArray, m.DIAGNOSTICS, self._on_diagnostics,
                                  m.ALIVE_QOS)
         self.create_timer(0.05, self._poll)
         self.create_timer(s['diagnostics_period'], self._publish_diagnostics)
         self.get_logger().info(
             f'{s["mode"]} bridge: {self.n_steps} steps of {self.dt:g} s, '
-            f'{len(self.names)} trucks ({", ".join(fleet.names)}) expected')
+            + (f'{self.K} steps per exchange, ' if self.blocks else '')
+            + f'{len(self.names)} trucks ({", ".join(fleet.names)}) expected')
 
     # --- set-up helpers ------------------------------------------------------------------------
     def _probe_rows(self) -> Tuple[List[str], np.ndarray, np.ndarray]:
@@ -215,14 +253,14 @@ class BridgeNode(TwinNode):
         return names, np.array(rows_w), np.array(rows_m)
 
     def _shape_index(self) -> Dict[str, Tuple[np.ndarray, np.ndarray]]:
-        """Node x and the free-DOF index of w at each node (-1: a support) per structure."""
+        """Shape message layout (node x) and free-DOF index of w per node (-1: a support)."""
         asm = self.model.structure.asm
         out = {}
         for i, spec in enumerate(asm.specs):
             ne = int(asm.geo[i, 2])
             x = np.linspace(spec.x0, spec.x0 + spec.length, ne + 1)
             dof = np.concatenate([asm.edofs[i, :ne, 0], asm.edofs[i, ne - 1:ne, 2]])
-            out[spec.name] = (x, dof.astype(np.int64))
+            out[spec.name] = (m.PolygonLayout(x), dof.astype(np.int64))
         return out
 
     def _set_active(self) -> None:
@@ -246,10 +284,12 @@ class BridgeNode(TwinNode):
         if n <= 20:
             self._publish_diagnostics()
 
-    def _slot(self, table: dict, k: int) -> Tuple[np.ndarray, np.ndarray]:
+    def _slot(self, table: dict, k: int, rows: int = 1) -> Tuple[np.ndarray, np.ndarray]:
+        """Arrays ``(rows, n_axles)`` of the steps ``k - rows + 1 .. k`` (NaN: not received)."""
         entry = table.get(k)
         if entry is None:
-            entry = table[k] = (np.full(self.n_axles, np.nan), np.full(self.n_axles, np.nan))
+            entry = table[k] = (np.full((rows, self.n_axles), np.nan),
+                                np.full((rows, self.n_axles), np.nan))
         return entry
 
     def _check_vehicles(self, g: m.AxleGroup, last: List[int], k: int, what: str) -> None:
@@ -286,26 +326,29 @@ class BridgeNode(TwinNode):
             self._reject(err, m.AXLES)
             return
         xs, fs = self._slot(self.states, k)
-        xs[g.axles] = msg.position
-        fs[g.axles] = eff
+        xs[0, g.axles] = msg.position
+        fs[0, g.axles] = eff
         self._count(self.n_state, self.last_state, k, g)
         if k == 0:
             self._check_loads(g, eff)
         self._advance()
 
-    def _engaged_at(self, k: int, g: m.AxleGroup) -> bool:
+    def _engaged_at(self, k: int, g: m.AxleGroup, k_last: Optional[int] = None) -> bool:
         """
-        Whether a vehicle of ``g`` is on the corridor at step ``k`` (as announced).
+        Whether a vehicle of ``g`` is on the corridor at step ``k`` (.. ``k_last``), as announced.
 
         False while the announcement for ``k`` is not in yet (the topics are not ordered with
         respect to each other): the state is then taken as it is.
         """
-        plan = self.plans.get(k)
-        if plan is None or np.isnan(plan[0][g.axles]).any():
+        plan = self.plans.get(k if k_last is None else k_last)
+        if plan is None:
             return False
-        return bool(engaged_vehicles(plan[0][g.axles], plan[1][g.axles],
-                                     self.axle_vehicle[g.axles], len(self.names), self.extent,
-                                     self.patch, self.dt).any())
+        x, v = plan[0][:, g.axles], plan[1][:, g.axles]
+        if np.isnan(x).any():
+            return False
+        return bool(engaged_vehicles(x.ravel(), v.ravel(), np.tile(self.axle_vehicle[g.axles],
+                                                                   x.shape[0]),
+                                     len(self.names), self.extent, self.patch, self.dt).any())
 
     def _check_loads(self, g: m.AxleGroup, loads: np.ndarray) -> None:
         ref = self.static_loads[g.axles]
@@ -327,9 +370,50 @@ class BridgeNode(TwinNode):
             self._reject(err, m.AXLES_NEXT)
             return
         xs, vs = self._slot(self.plans, k)
-        xs[g.axles] = msg.position
-        vs[g.axles] = msg.velocity
+        xs[0, g.axles] = msg.position
+        vs[0, g.axles] = msg.velocity
         self._count(self.n_plan, self.last_plan, k, g)
+        self._advance()
+
+    def _on_axles_block(self, msg: Float64MultiArray) -> None:
+        """Take a truck node's states and kinematics of consecutive steps (block coupling)."""
+        try:
+            blk = eb.decode_axles(msg, self.index, self.n_steps, self._groups)
+            g, k0, ks = blk.group, blk.k0, blk.n_states
+            if ks:
+                self._check_vehicles(g, self.last_state, k0, 'state')
+                if k0 > self.surf_k and k0 > 0 and self._engaged_at(k0, g, k0 + ks - 1):
+                    raise m.Rejected(m.OUT_OF_ORDER, f'state for step {k0} before its surface')
+            if blk.n_rows > ks:
+                self._check_vehicles(g, self.last_plan, k0 + ks, 'kinematics')
+        except m.Rejected as err:
+            self._reject(err, m.AXLES_BLOCK)
+            return
+        # the tables hold the rows of a block under its last step (truck and bridge blocks
+        # are aligned on multiples of K); a node with every axle fills them at once
+        ax, nv = g.axles, len(g.vehicle_list)
+        whole = len(ax) == self.n_axles and bool(np.all(ax == self._all_axles))
+        for table, counts, r0, r1, second in ((self.states, self.n_state, 0, ks, blk.f),
+                                              (self.plans, self.n_plan, ks, blk.n_rows,
+                                               blk.xdot)):
+            if r1 <= r0:
+                continue
+            key = k0 + r1 - 1
+            if whole and key not in table:
+                table[key] = (blk.x[r0:r1], second[r0:r1])
+            else:
+                xs, ys = self._slot(table, key, r1 - r0)
+                xs[:, ax], ys[:, ax] = blk.x[r0:r1], second[r0:r1]
+            counts[key] = counts.get(key, 0) + nv
+        now = time.monotonic()
+        for v in g.vehicle_list:
+            if ks:
+                self.last_state[v] = k0 + ks - 1
+            if blk.n_rows > ks:
+                self.last_plan[v] = k0 + blk.n_rows - 1
+            self.progress[v] = now
+        if k0 == 0 and ks:
+            self._check_loads(g, blk.f[0])
         self._advance()
 
     def _on_diagnostics(self, msg: m.DiagnosticArray) -> None:
@@ -385,109 +469,150 @@ class BridgeNode(TwinNode):
         self.sub_phase = _PHASE_PLAN
         self.t_phase = time.monotonic()
         self.get_logger().info(f'all trucks registered: running {self.n_steps} steps')
-        self._publish_outputs(0)
+        st = self.stepper
+        self._publish_outputs(0, st.u[None], st.v[None], *self.states[0])
         self.lag[0] = 0.0
 
+    def _block_end(self) -> int:
+        """Last step of the exchange after step ``b`` (``b + 1`` with the per-step protocol)."""
+        return min(self.b + self.K, self.n_steps)
+
     def _publish_surface(self) -> bool:
-        k = self.b + 1
-        if self.n_plan.get(k, 0) < self.n_active:
+        """Send the surface of the next step (block) once every truck's kinematics are in."""
+        e = self._block_end()
+        if self.n_plan.get(e, 0) < self.n_active:
             return False
         idx = self.active_idx
-        self.n_plan.pop(k, None)
-        px, pv = self.plans.pop(k, None) or self._slot({}, k)   # (nothing: every truck dropped)
-        px, pv = px[idx], pv[idx]
-        if engaged_vehicles(px, pv, self.axle_vehicle[idx], len(self.names), self.extent,
+        b = self.b
+        self.n_plan.pop(e, None)
+        plan = self.plans.pop(e, None) or self._slot({}, e, e - b)    # (nothing: all dropped)
+        px, pv = plan[0][:, idx], plan[1][:, idx]
+        veh = np.tile(self.axle_vehicle[idx], e - b)
+        if engaged_vehicles(px.ravel(), pv.ravel(), veh, len(self.names), self.extent,
                             self.patch, self.dt).any():
-            self.surf = self.stepper.surface(px, pv, self.states[self.b][0][idx])
+            x_prev, f_hold = self.states[b]
+            if self.blocks:
+                surf = self.stepper.predict_surfaces(px, pv, x_prev[-1, idx], f_hold[-1, idx])
+                msg = eb.encode_surface(b + 1, idx, surf)
+                self.t_surface = time.perf_counter()
+                m.publish(self.pub_surface_block, msg, self.get_logger())
+                if self.pub_surface.get_subscription_count():   # recorders: per step
+                    for j in range(e - b):
+                        m.publish(self.pub_surface, self.lay_surface.encode(
+                            b + 1 + j, self.dt, surf[j, :, 0], surf[j, :, 1], surf[j, :, 2]),
+                            self.get_logger())
+            else:
+                surf = self.stepper.surface(px[0], pv[0], x_prev[-1, idx])[None]
+                msg = self.lay_surface.encode(e, self.dt, surf[0, :, 0], surf[0, :, 1],
+                                              surf[0, :, 2])
+                self.t_surface = time.perf_counter()
+                m.publish(self.pub_surface, msg, self.get_logger())
+            self.surf = surf[0]
             self.surf_names = self.active_names
-            self.surf_step = k
-            msg = self.lay_surface.encode(k, self.dt, self.surf[:, 0], self.surf[:, 1],
-                                          self.surf[:, 2])
-            self.t_surface = time.perf_counter()
-            m.publish(self.pub_surface, msg, self.get_logger())
-            self.steps_exchanged += 1
+            self.surf_step = b + 1
+            self.steps_exchanged += e - b
         else:
             self.t_surface = float('nan')   # nobody on the corridor: no exchange this step
-        self.surf_k = k
+        self.surf_k = e
         self.sub_phase = _PHASE_FORCES
         self.t_phase = time.monotonic()
         return True
 
     def _do_step(self) -> bool:
-        k = self.b + 1
-        if self.n_state.get(k, 0) < self.n_active:
+        """Take the step (block) once every truck's forces are in (and it is due)."""
+        e = self._block_end()
+        if self.n_state.get(e, 0) < self.n_active:
             return False
         now = time.perf_counter()
-        if self._rt_k != k:
-            self._rt_k = k
-            self.round_trip[k] = now - self.t_surface
-        if self.realtime and now < self.t0_wall + k * self.dt / self.settings['rate']:
+        if self._rt_k != e:
+            self._rt_k = e
+            self.round_trip[e] = now - self.t_surface
+        rate = self.settings['rate']
+        if self.realtime and now < self.t0_wall + e * self.dt / rate:
             return False
+        b0 = self.b
+        xs, fs = self.states[e] if e in self.states else self._slot(self.states, e, e - b0)
+        self.n_state.pop(e, None)
         idx = self.active_idx
-        xs, fs = self.states[k] if k in self.states else self._slot(self.states, k)
-        self.states.pop(k - 1, None)
-        self.n_state.pop(k, None)
-        self.stepper.step(xs[idx], fs[idx])
-        self.b = k
+        st = self.stepper
+        if self.blocks:
+            us, vs = st.step_block(xs[:, idx], fs[:, idx])
+        else:
+            st.step(xs[0, idx], fs[0, idx])
+            us, vs = st.u[None], st.v[None]
+        self.b = e
         if self.realtime:
-            due = self.t0_wall + k * self.dt / self.settings['rate']
-            self.lag[k] = time.perf_counter() - due
-        if k >= self.n_steps:
-            self._publish_outputs(k)
+            now = time.perf_counter()
+            for k in range(b0 + 1, e + 1):
+                self.lag[k] = now - (self.t0_wall + k * self.dt / rate)
+        if e < self.n_steps:
+            self.sub_phase = _PHASE_PLAN
+            self.t_phase = time.monotonic()
+            self._publish_surface()     # the critical path first, then the outputs
+        self._publish_outputs(b0 + 1, us, vs, xs, fs)
+        self.states.pop(b0, None)
+        if e >= self.n_steps:
             self._finish_run()
             return False
-        self.sub_phase = _PHASE_PLAN
-        self.t_phase = time.monotonic()
-        self._publish_surface()     # the critical path first, then the outputs
-        self._publish_outputs(k)
         return True
 
     def deadline(self) -> Optional[float]:
         """Realtime mode: the wall time at which the next step is due, once its forces are in."""
+        e = self._block_end()
         if self.realtime and self.phase == RUNNING and self.sub_phase == _PHASE_FORCES \
-                and self.n_state.get(self.b + 1, 0) >= self.n_active:
-            return self.t0_wall + (self.b + 1) * self.dt / self.settings['rate']
+                and self.n_state.get(e, 0) >= self.n_active:
+            return self.t0_wall + e * self.dt / self.settings['rate']
         return None
 
     def on_deadline(self) -> None:
         """Take the step that is due (if its forces are in)."""
         self._advance()
 
-    def _publish_outputs(self, k: int) -> None:
-        st = self.stepper
-        names, rows_w, rows_m = self._probes
-        w, wdot, mom = rows_w @ st.u, rows_w @ st.v, rows_m @ st.u
-        msg = self.lay_mid.encode(k, self.dt, w, wdot, mom)
-        self._add_block_row(k, w, wdot, mom)
-        if k % self._clock_every == 0:
-            ns = int(round(k * self.dt * 1e9))
-            stamp = self.msg_clock.clock
-            stamp.sec, stamp.nanosec = divmod(ns, 1_000_000_000)
-            m.publish(self.pub_clock, self.msg_clock, self.get_logger())
-        m.publish(self.pub_mid, msg, self.get_logger())
-        if k % self._shape_every == 0:
-            stamp = m.step_stamp(k, self.dt)
-            u = st.u
-            for name, (xs, dof) in self._shapes.items():
-                w = np.where(dof >= 0, u[np.maximum(dof, 0)], 0.0)
-                self.pub_shape[name].publish(m.polygon(stamp, xs, w))
-            if len(self.surf) and self.surf_k > k and self.surf_step == self.surf_k:
-                self.pub_slope.publish(m.joint_state(m.step_stamp(self.surf_k, self.dt),
-                                                     self.surf_names, self.surf[:, 3]))
+    def _publish_outputs(self, k0: int, us: np.ndarray, vs: np.ndarray, xs: np.ndarray,
+                         fs: np.ndarray) -> None:
+        """
+        Publish the steps ``k0 ..`` reached: /vbi/steps rows, /clock, midspans, shapes.
 
-    def _add_block_row(self, k: int, w: np.ndarray, wdot: np.ndarray, mom: np.ndarray) -> None:
-        """Add step ``k`` to the /vbi/steps block; send the block when full or at the end."""
-        mid, cols = self._mid_row, self._mid_cols
-        mid[cols], mid[cols + 1], mid[cols + 2] = w, wdot, mom
-        entry = self.states.get(k)
-        if entry is not None and self.n_active == len(self.names):
-            x, f = entry                 # every truck in the model (the writer copies the row)
-        else:                            # only the axles in the model, NaN for the others
-            x, f = self._axle_nan.copy(), self._axle_nan.copy()
-            if entry is not None:
-                idx = self.active_idx
-                x[idx], f[idx] = entry[0][idx], entry[1][idx]
-        if self.block.add(k, mid, x, f) or k >= self.n_steps:
+        ``us``, ``vs`` (R, n_free): displacements and velocities at each step; ``xs``, ``fs``
+        (R, n_axles): axle positions and contact forces applied (fleet order).
+        """
+        _, rows_w, rows_m = self._probes
+        w, wdot, mom = us @ rows_w.T, vs @ rows_w.T, us @ rows_m.T
+        self._add_rows(k0, w, wdot, mom, xs, fs)
+        mid = self.pub_mid.get_subscription_count() > 0
+        log = self.get_logger()
+        for i in range(us.shape[0]):
+            k = k0 + i
+            if (k % self._clock_every == 0 if self._clock_every
+                    else i == us.shape[0] - 1):
+                m.publish(self.pub_clock, m.clock_bytes(k, self.dt), log)
+            if mid:
+                m.publish(self.pub_mid, self.lay_mid.encode(k, self.dt, w[i], wdot[i], mom[i]),
+                          log)
+            if k % self._shape_every == 0:
+                u = us[i]
+                for name, (lay, dof) in self._shapes.items():
+                    self.pub_shape[name].publish(
+                        lay.encode(k, self.dt, np.where(dof >= 0, u[np.maximum(dof, 0)], 0.0)))
+                if len(self.surf) and self.surf_step > k:    # the surface of the step ahead
+                    self.pub_slope.publish(m.joint_state(m.step_stamp(self.surf_step, self.dt),
+                                                         self.surf_names, self.surf[:, 3]))
+
+    def _add_rows(self, k0: int, w: np.ndarray, wdot: np.ndarray, mom: np.ndarray,
+                  xs: np.ndarray, fs: np.ndarray) -> None:
+        """Add steps ``k0 ..`` to the /vbi/steps block; send each block full or at the end."""
+        rows = w.shape[0]
+        mid = np.full((rows, sb.X0 - 1), np.nan)
+        cols = self._mid_cols
+        mid[:, cols], mid[:, cols + 1], mid[:, cols + 2] = w, wdot, mom
+        if self.n_active < len(self.names):     # only the axles in the model, NaN for others
+            idx = self.active_idx
+            x, f = np.full_like(xs, np.nan), np.full_like(fs, np.nan)
+            x[:, idx], f[:, idx] = xs[:, idx], fs[:, idx]
+            xs, fs = x, f
+        for msg in self.block.add_rows(k0, mid, xs, fs):
+            m.publish(self.pub_steps, msg, self.get_logger())
+        if k0 + rows - 1 >= self.n_steps:
             self._send_block()
 
     def _send_block(self) -> None:
@@ -521,7 +646,9 @@ class BridgeNode(TwinNode):
         # a truck that sent a later message (the kinematics of k go out before the state of
         # k - 1, the state of k before the kinematics of k + 2) has sent what k needs: that
         # sample is being repaired by DDS (it comes within a few heartbeat periods)
-        if self.sub_phase == _PHASE_PLAN:
+        if self.blocks:             # (one topic: its samples come in order)
+            sent = [False] * len(self.last_state)
+        elif self.sub_phase == _PHASE_PLAN:
             sent = [st >= k - 1 for st in self.last_state]
         else:
             sent = [pl >= k + 2 for pl in self.last_plan]
@@ -577,9 +704,12 @@ class BridgeNode(TwinNode):
             f'p99 {st["round_trip_ms"]["p99"]:.3f} ms')
         self._publish_diagnostics()
         # samples not yet acknowledged by a lagging reader (the monitor, a recorder) die with us
-        for pub in (self.pub_steps, self.pub_mid, self.pub_clock, self.pub_diag,
-                    self.pub_surface):
-            pub.wait_for_all_acked(timeout=duration(5.0))
+        # (/vbi/surface is also read by the trucks: a killed truck's reader never acknowledges)
+        self.pub_surface.wait_for_all_acked(timeout=duration(5.0))
+        if not m.wait_for_acks((self.pub_steps, self.pub_mid, self.pub_clock, self.pub_diag),
+                               self.settings['ack_timeout']):
+            self.get_logger().warning('exiting with samples not acknowledged by a reader '
+                                      f'after ack_timeout = {self.settings["ack_timeout"]:g} s')
         self.write_result(self.stats())
         if self.settings['exit_when_done']:
             self.done = True
@@ -613,7 +743,13 @@ class BridgeNode(TwinNode):
             'steps_exchanged': int(self.steps_exchanged),
             'silent_truck_waits': int(self.waits),
             'lag_ms': _quantiles(lag) if self.realtime else None,
-            'late_steps': int(np.sum(lag > period_ms)) if self.realtime else None,
+            # the lag of each exchange's last step: how far the twin falls behind the wall
+            # clock (for the block coupling the steps before it are (K - 1) dt older)
+            'exchange_lag_ms': _quantiles(self._exchange_lag()) if self.realtime else None,
+            # a step of a block is taken when the block's last step is due: K - 1 periods
+            # after its own due time by construction (block coupling)
+            'late_steps': int(np.sum(lag > self.K * period_ms)) if self.realtime else None,
+            'steps_per_exchange': int(self.K),
             'trucks': list(self.names),
             'axles': len(self.ids),
             'dropped': [{'truck': self.names[v], 'last_step': last,
@@ -621,6 +757,12 @@ class BridgeNode(TwinNode):
             'rejected': dict(self.rejected),
             'events': list(self.events),
         }
+
+    def _exchange_lag(self) -> np.ndarray:
+        """Lag (ms) behind the wall clock of the last step of every exchange taken."""
+        ends = np.unique(np.minimum(np.arange(self.K, self.b + self.K, self.K), self.b))
+        lag = self.lag[ends] * 1e3 if self.b else np.zeros(0)
+        return lag[np.isfinite(lag)]
 
     def _publish_diagnostics(self) -> None:
         rej = sum(self.rejected.values())

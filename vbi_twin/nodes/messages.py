@@ -15,6 +15,7 @@ from __future__ import annotations
 import array
 import math
 import struct
+import time
 from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 
 from builtin_interfaces.msg import Time
@@ -39,6 +40,10 @@ AXLES_NEXT = '/vbi/axles/next'
 SURFACE = '/vbi/surface'
 #: Surface slope under the axles from the bridge (JointState: position = ds/dx), decimated.
 SURFACE_SLOPE = '/vbi/surface/slope'
+#: Block coupling: the truck nodes' states and kinematics of a block of steps, and the bridge's
+#: surfaces of a block (std_msgs/Float64MultiArray; see ``exchange_block``).
+AXLES_BLOCK = '/vbi/axles/block'
+SURFACE_BLOCK = '/vbi/surface/block'
 #: Midspan responses of deck and slabs from the bridge (JointState: w, dw/dt, moment).
 MIDSPAN = '/vbi/midspan'
 #: Blocks of consecutive coupled steps from the bridge, the monitor's input
@@ -137,6 +142,27 @@ def publish(pub: Any, msg: Any, logger: Any = None) -> None:
                 warned = True
             for hook in WAIT_HOOK:
                 hook(f'waiting for a reader of {pub.topic_name}')
+
+
+def wait_for_acks(pubs: Sequence[Any], timeout: float) -> bool:
+    """
+    Wait up to ``timeout`` wall s for every reader to acknowledge what ``pubs`` sent.
+
+    Waits in short slices and calls :data:`WAIT_HOOK` between them (the node's heartbeat): a
+    reader that is merely slow or stopped for a while (SIGSTOP) still gets every sample
+    before the writer goes away.  Returns whether all were acknowledged.
+    """
+    from rclpy.duration import Duration
+    left = list(pubs)
+    end = time.monotonic() + timeout
+    while left:
+        left = [p for p in left if not p.wait_for_all_acked(timeout=Duration(seconds=0.25))]
+        if not left or time.monotonic() >= end:
+            break
+        for hook in WAIT_HOOK:
+            hook(f'waiting for the readers of {", ".join(p.topic_name for p in left)} to '
+                 'acknowledge the last samples')
+    return not left
 
 
 # --- rejection reasons (counters on /diagnostics) ----------------------------------------------
@@ -484,6 +510,35 @@ def joint_state(stamp: Time, names: List[str], position: Optional[np.ndarray] = 
     if effort is not None:
         msg.effort = as_array(effort)
     return msg
+
+
+class PolygonLayout:
+    """
+    The byte layout of the deflected-shape PolygonStamped of one structure (fixed x).
+
+    Points ``(x, 0, w)`` as float32, the frame :data:`FRAME`; :meth:`encode` packs the stamp
+    and the displacements (the bytes rclpy gives :func:`polygon`'s message).
+    """
+
+    def __init__(self, x: np.ndarray, frame_id: str = FRAME) -> None:
+        blob, off = _cdr_string(frame_id, 8)
+        self.n = len(x)
+        self.head = blob + b'\x00' * ((-off) % 4) + _U32.pack(self.n)
+        self.pts = np.zeros((self.n, 3), dtype='<f4')
+        self.pts[:, 0] = x
+
+    def encode(self, k: int, dt: float, w: np.ndarray) -> bytes:
+        """CDR bytes of the shape ``w`` (m, up +) at step ``k``."""
+        ns = int(round(k * dt * 1e9))
+        self.pts[:, 2] = w
+        return b''.join((_ENCAP, _STAMP.pack(ns // 1_000_000_000, ns % 1_000_000_000),
+                         self.head, self.pts.tobytes()))
+
+
+def clock_bytes(k: int, dt: float) -> bytes:
+    """CDR bytes of the rosgraph_msgs/Clock of step ``k``."""
+    ns = int(round(k * dt * 1e9))
+    return _ENCAP + _STAMP.pack(ns // 1_000_000_000, ns % 1_000_000_000)
 
 
 def polygon(stamp: Time, x: np.ndarray, w: np.ndarray) -> PolygonStamped:

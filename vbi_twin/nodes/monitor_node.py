@@ -750,7 +750,9 @@ class MonitorNode(TwinNode):
             'contact_force_max_N': fin(self.f_max),
             'lift_off': bool(self.f_min < 0.0),
             'steps': steps,
-            'iterations': steps,
+            # coupling exchanges, as simulate() counts them (one per block of block_steps)
+            'iterations': (-(-steps // self.cfg.solver.block_steps)
+                           if self.cfg.solver.coupling == 'block' else steps),
             'wall_s': _float(self.bridge_values.get('wall_s')),
         }
 

@@ -26,10 +26,10 @@ An axle whose truck is not in the model at that step (dropped) has NaN in both i
 
 from __future__ import annotations
 
-from typing import Optional
+from typing import Dict, List, Optional
 
 import numpy as np
-from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout
 
 from vbi_twin.nodes.messages import as_array, MALFORMED, NON_FINITE, Rejected
 
@@ -75,6 +75,7 @@ class StepBlockWriter:
         self.buf = np.full((self.rows, n_columns(n_axles)), np.nan)
         self.n = 0
         self._label = columns_label(n_axles)
+        self._layouts: Dict[int, MultiArrayLayout] = {}
 
     def add(self, k: int, midspan: np.ndarray, x: np.ndarray, f: np.ndarray) -> bool:
         """
@@ -91,14 +92,40 @@ class StepBlockWriter:
         self.n += 1
         return self.n >= self.rows
 
+    def add_rows(self, k0: int, midspan: np.ndarray, x: np.ndarray,
+                 f: np.ndarray) -> List[Float64MultiArray]:
+        """
+        Append the rows of the steps ``k0, k0 + 1, ..``; return the messages of blocks filled.
+
+        ``midspan`` (R, 9), ``x`` and ``f`` (R, n_axles): as :meth:`add`, one row per step.
+        """
+        out = []
+        r, total = 0, midspan.shape[0]
+        while r < total:
+            take = min(self.rows - self.n, total - r)
+            dst = self.buf[self.n:self.n + take]
+            dst[:, 0] = np.arange(k0 + r, k0 + r + take)
+            dst[:, 1:X0] = midspan[r:r + take]
+            dst[:, X0:X0 + self.n_axles] = x[r:r + take]
+            dst[:, X0 + self.n_axles:] = f[r:r + take]
+            self.n += take
+            r += take
+            if self.n >= self.rows:
+                out.append(self.take())
+        return out
+
     def take(self) -> Optional[Float64MultiArray]:
         """Return the message of the rows collected (None: none) and start a new block."""
         if not self.n:
             return None
         k_rows, cols = self.n, self.buf.shape[1]
         msg = Float64MultiArray()
-        msg.layout.dim = [MultiArrayDimension(label='step', size=k_rows, stride=k_rows * cols),
-                          MultiArrayDimension(label=self._label, size=cols, stride=cols)]
+        lay = self._layouts.get(k_rows)
+        if lay is None:
+            lay = self._layouts[k_rows] = MultiArrayLayout(dim=[
+                MultiArrayDimension(label='step', size=k_rows, stride=k_rows * cols),
+                MultiArrayDimension(label=self._label, size=cols, stride=cols)])
+        msg.layout = lay
         msg.data = as_array(self.buf[:k_rows])
         self.n = 0
         return msg

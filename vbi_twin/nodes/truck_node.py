@@ -10,6 +10,11 @@ Steps at which none of its vehicles is on (or near) the corridor
 computes the road under its wheels itself and goes on without waiting (it runs ahead).
 The body states of each vehicle go to ``/vbi/trucks/<name>/state`` every ``state_period``.
 
+With ``solver.coupling: block`` the same happens once per block of ``solver.block_steps``
+steps on ``/vbi/surface/block`` and ``/vbi/axles/block`` (the states of the block and the
+kinematics of the next one in one message); ``/vbi/axles`` and ``/vbi/axles/next`` are then
+published only while a recorder reads them.
+
 Several truck nodes can run at once, each with its own ``vehicle_subset``.
 
 With ``traffic_file`` or ``traffic_topic`` set, the node simulates a traffic stream instead:
@@ -28,16 +33,18 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 import numpy as np
 import rclpy
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
 
 from vbi_twin.core.engagement import corridor_extent, engaged_vehicles
 from vbi_twin.core.errors import ConfigError
 from vbi_twin.core.model import build_model
 from vbi_twin.core.stepper import BridgeStepper, FleetStepper
 from vbi_twin.core.vehicles import Fleet
+from vbi_twin.nodes import exchange_block as eb
 from vbi_twin.nodes import messages as m
 from vbi_twin.nodes.messages import RCLError
 from vbi_twin.nodes.params import choice, flag, integer, names, number, Setting, text
-from vbi_twin.nodes.runtime import duration, run, TwinNode
+from vbi_twin.nodes.runtime import run, TwinNode
 
 HARDWARE_ID = 'vbi_twin/truck'
 #: Steps by which the kinematics are announced ahead of the state.
@@ -78,6 +85,15 @@ class TruckNode(TwinNode):
     def __init__(self) -> None:
         super().__init__('vbi_truck')
         s = self.settings
+        coupling = self.cfg.solver.coupling
+        if coupling == 'iterated':
+            raise ConfigError('solver.coupling', coupling, "'staggered' or 'block' for the nodes "
+                              '(run the iterated scheme in-process)')
+        if coupling == 'block' and (s['traffic_file'] or s['traffic_topic']):
+            raise ConfigError('solver.coupling', coupling, "'staggered' with a traffic stream")
+        #: block coupling: one exchange per K steps (see exchange_block)
+        self.blocks = coupling == 'block'
+        self.K = self.cfg.solver.block_steps if self.blocks else 1
         model = build_model(self.cfg)
         self.warm_up(model)
         self.dt = model.dt
@@ -107,9 +123,13 @@ class TruckNode(TwinNode):
         self.t_registered = 0.0
         self._x_prev = np.zeros(0)      # positions at the last step taken (set at registration)
         all_ids = m.axle_ids(fleet)
-        self.ids = [all_ids[j] for j in np.flatnonzero(mask)]
+        self.axle_idx = np.flatnonzero(mask)     # fleet index of our axles
+        self.ids = [all_ids[j] for j in self.axle_idx]
         self.vehicles = [fleet.names[v] for v in sorted(chosen)]
         self.rows = {fleet.names[v]: np.flatnonzero(self.sub.vehicle == v) for v in chosen}
+        self._state_layout = {v: m.JointStateLayout([self.ids[r] for r in rows])
+                              for v, rows in self.rows.items()}
+        self.block_plan = (1, np.zeros((0, len(self.ids))), np.zeros((0, len(self.ids))))
         self.k = -1
         self.registered = False
         self.dropped = False
@@ -134,8 +154,14 @@ class TruckNode(TwinNode):
         self.pub_state = {v: self.create_publisher(JointState, m.truck_state_topic(v),
                                                    m.SLOW_QOS) for v in self.vehicles}
         self.pub_diag = self.create_publisher(DiagnosticArray, m.DIAGNOSTICS, m.DIAG_QOS)
-        self.sub_surface = self.create_subscription(JointState, m.SURFACE, self._on_surface,
-                                                    m.EXCHANGE_QOS, raw=True)
+        if self.blocks:
+            self.pub_block = self.create_publisher(Float64MultiArray, m.AXLES_BLOCK,
+                                                   m.STEP_QOS)
+            self.sub_surface = self.create_subscription(
+                Float64MultiArray, m.SURFACE_BLOCK, self._on_surface_block, m.EXCHANGE_QOS)
+        else:
+            self.sub_surface = self.create_subscription(
+                JointState, m.SURFACE, self._on_surface, m.EXCHANGE_QOS, raw=True)
         self.create_subscription(DiagnosticArray, m.DIAGNOSTICS, self._on_diagnostics,
                                  m.DIAG_QOS)
         self.create_timer(0.05, self._poll)
@@ -156,8 +182,11 @@ class TruckNode(TwinNode):
         need = self.settings['wait_for_subscribers']
         # a traffic stream's announcements are read by the monitor (when one is expected)
         monitor = self.settings['wait_for_monitor'] if self.traffic is not None else 0
-        if (self.pub_axles.get_subscription_count() < need + rec
-                or self.pub_next.get_subscription_count() < 1 + rec
+        # the bridge reads /vbi/axles/block with the block coupling, the per-step topics else
+        bridge = 1 if self.blocks else 0
+        if (self.pub_axles.get_subscription_count() < need + rec - bridge
+                or self.pub_next.get_subscription_count() < 1 + rec - bridge
+                or (bridge and self.pub_block.get_subscription_count() < 1)
                 or (monitor and (self.traffic.pub.get_subscription_count() < monitor
                                  or self.pub_loads.get_subscription_count() < monitor + rec))
                 or self.sub_surface.get_publisher_count() < 1):
@@ -167,10 +196,13 @@ class TruckNode(TwinNode):
         self.k = 0
         x, xd = self._kinematics(0)
         self._x_prev = x
-        m.publish(self.pub_axles, self.lay.encode(0, self.dt, x, xd, self.sub.static_loads),
-                  self.get_logger())
-        for j in range(1, LOOKAHEAD + 1):
-            self._announce(j)
+        if self.blocks:
+            self._send_block(0, x[None], xd[None], self.sub.static_loads[None])
+        else:
+            m.publish(self.pub_axles, self.lay.encode(0, self.dt, x, xd, self.sub.static_loads),
+                      self.get_logger())
+            for j in range(1, LOOKAHEAD + 1):
+                self._announce(j)
         self._publish_states(0)
         self.get_logger().info('registered with the bridge')
         self._run_ahead()
@@ -183,13 +215,29 @@ class TruckNode(TwinNode):
         self._engaged_axles = eng[self.local_vehicle]
         return bool(eng.any())
 
+    def _engaged_block(self) -> bool:
+        """Whether any of our vehicles interacts with the structures in the next block."""
+        _, x, xd = self.block_plan
+        veh = np.tile(self.local_vehicle, x.shape[0])
+        return bool(engaged_vehicles(x.ravel(), xd.ravel(), veh, self.n_local, self.extent,
+                                     self.patch, self.dt).any())
+
     def _run_ahead(self) -> None:
         """Take the steps that need no surface from the bridge (off the corridor), in batches."""
         self._ahead_timer.cancel()
         if not self.registered or self.dropped:
             return
-        for _ in range(RUN_AHEAD_BATCH):
+        for _ in range(max(1, RUN_AHEAD_BATCH // self.K)):
             k = self.k + 1
+            if self.blocks:
+                e = min(self.k + self.K, self.n_steps)
+                if k > self.n_steps or self._engaged_block():
+                    return
+                if not self._may_run(e):
+                    break
+                self.steps_ahead += e - self.k
+                self._take_block(None)
+                continue
             if k > self.n_steps or self._engaged(k):
                 return
             if not self._may_run(k):
@@ -262,6 +310,93 @@ class TruckNode(TwinNode):
         self._take_step(k, True)
         self._run_ahead()
 
+    def _on_surface_block(self, msg: Float64MultiArray) -> None:
+        """Take the block the bridge sent the surfaces of (block coupling); answer."""
+        if not self.registered or self.dropped:
+            return
+        try:
+            blk = eb.decode_surface(msg)
+            k0 = blk.k0
+            if 0 < k0 <= self.k:
+                return      # a block we took without the bridge (off the corridor)
+            e = min(self.k + self.K, self.n_steps)
+            if k0 != self.k + 1 or blk.surf.shape[0] != e - self.k:
+                raise m.Rejected(m.OUT_OF_ORDER, f'surface for steps {k0} .. '
+                                                 f'{k0 + blk.surf.shape[0] - 1}, expected '
+                                                 f'{self.k + 1} .. {e}')
+        except m.Rejected as err:
+            self._reject(err)
+            return
+        key = blk.axles.tobytes()
+        idx = self._index.get(key)
+        if idx is None:
+            where = {int(a): i for i, a in enumerate(blk.axles)}
+            if not all(int(a) in where for a in self.axle_idx):
+                self.dropped = True
+                self.get_logger().error(f'the bridge no longer simulates our axles at step '
+                                        f'{k0} (dropped): stopping')
+                self._publish_diagnostics()
+                return
+            idx = np.array([where[int(a)] for a in self.axle_idx], dtype=np.int64)
+            self._index.clear()
+            self._index[key] = idx
+        self._take_block(blk.surf[:, idx, :])
+        self._run_ahead()
+
+    def _take_block(self, surf: Optional[np.ndarray]) -> None:
+        """
+        Step the sprung masses through the next block; send its states and the next kinematics.
+
+        ``surf`` (K, n, 3): the bridge's surfaces; None: the road alone (no vehicle of ours on
+        the corridor in the block).
+        """
+        k0, xs, xds = self.block_plan
+        rows = xs.shape[0]
+        e = k0 + rows - 1
+        s4 = np.zeros((rows, len(self.ids), 4))
+        if surf is None:
+            for j in range(rows):
+                s4[j] = self.road.surface(xs[j], xds[j], xs[j - 1] if j else self._x_prev)
+        else:
+            s4[:, :, :3] = surf
+        self._x_prev = xs[-1]
+        # in one kernel call per segment that ends at a step of a /vbi/trucks/<name>/state
+        every = self._state_every
+        cuts = [k - k0 + 1 for k in range(k0, e + 1) if every and k % every == 0]
+        parts, j0 = [], 0
+        for j1 in cuts + ([rows] if not cuts or cuts[-1] < rows else []):
+            parts.append(self.stepper.step_block(s4[j0:j1]))
+            j0 = j1
+            self._publish_states(k0 + j1 - 1)
+        fs = np.concatenate(parts)
+        self.k = e
+        self._send_block(k0, xs, xds, fs)
+
+    def _send_block(self, k0: int, xs: np.ndarray, xds: np.ndarray, fs: np.ndarray) -> None:
+        """Send states ``k0 ..`` and the kinematics of the next block (block coupling)."""
+        ks = xs.shape[0]
+        e = k0 + ks - 1
+        nxt = min(e + self.K, self.n_steps) - e
+        n = len(self.ids)
+        px, pv = np.empty((nxt, n)), np.empty((nxt, n))
+        for j in range(nxt):
+            px[j], pv[j] = self._kinematics(e + 1 + j)
+        self.block_plan = (e + 1, px, pv)
+        if nxt:
+            xs, xds = np.concatenate((xs, px)), np.concatenate((xds, pv))
+            fs = np.concatenate((fs, np.full((nxt, n), np.nan)))
+        m.publish(self.pub_block, eb.encode_axles(k0, self.axle_idx, xs, xds, fs, ks),
+                  self.get_logger())
+        # the per-step topics, for recorders (and a monitor that passes them to its sinks)
+        if self.pub_axles.get_subscription_count():
+            for j in range(ks):
+                m.publish(self.pub_axles, self.lay.encode(k0 + j, self.dt, xs[j], xds[j],
+                                                          fs[j]), self.get_logger())
+        if self.pub_next.get_subscription_count():
+            for j in range(ks, xs.shape[0]):
+                m.publish(self.pub_next, self.lay.encode(k0 + j, self.dt, xs[j], xds[j]),
+                          self.get_logger())
+
     def _take_step(self, k: int, from_bridge: bool) -> None:
         """
         Step the sprung masses to ``t_k``; publish the state and the plan of ``k + 2``.
@@ -289,11 +424,10 @@ class TruckNode(TwinNode):
     def _publish_states(self, k: int) -> None:
         if not self._state_every or k % self._state_every:
             return
-        stamp = m.step_stamp(k, self.dt)
         z = self.stepper.z
         for v, rows in self.rows.items():
-            self.pub_state[v].publish(m.joint_state(stamp, [self.ids[r] for r in rows],
-                                                    z[rows, 0], z[rows, 1], z[rows, 2]))
+            self.pub_state[v].publish(self._state_layout[v].encode(k, self.dt, z[rows, 0],
+                                                                   z[rows, 1], z[rows, 2]))
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         for st in msg.status:
@@ -343,8 +477,7 @@ class TruckNode(TwinNode):
         if not interrupted and rclpy.ok():
             # samples not yet acknowledged by a lagging reader (the monitor) die with us
             try:
-                for pub in (self.pub_axles, self.pub_next):
-                    pub.wait_for_all_acked(timeout=duration(5.0))
+                m.wait_for_acks((self.pub_axles, self.pub_next), 30.0)
             except RCLError:
                 pass
         self.write_result({'node': self.get_fully_qualified_name(), 'vehicles': self.vehicles,
