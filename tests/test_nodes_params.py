@@ -18,8 +18,8 @@ import pytest
 from sensor_msgs.msg import JointState
 import yaml
 
-from vbi_twin.commands.launch import (child_env, nested, plan_nodes, split_vehicles,
-                                      write_params)
+from vbi_twin.commands.launch import (child_env, nested, plan_nodes, resolve_config,
+                                      split_vehicles, traffic_config, write_params)
 from vbi_twin.core.config import VbiConfig
 from vbi_twin.core.errors import ConfigError
 from vbi_twin.io.config import load_config, to_params
@@ -48,6 +48,25 @@ def test_launch_refuses_bad_configuration(ros_domain_id, args, key):
     assert proc.returncode == 2, proc.stderr
     assert key in proc.stderr
     assert 'started' not in proc.stderr          # nothing was launched
+
+
+def _coupling(argv):
+    """Resolve a ``vbi-twin launch`` command line's coupling as the launcher does."""
+    from vbi_twin.cli import build_parser
+    args = build_parser().parse_args(['launch', *argv])
+    return traffic_config(resolve_config(args), args).solver.coupling
+
+
+def test_launch_coupling_defaults_to_block_and_an_explicit_set_wins():
+    assert _coupling(['--config', YANG]) == 'block'
+    assert _coupling(['--config', YANG, '--coupling', 'staggered']) == 'staggered'
+    assert _coupling(['--config', YANG, '--set', 'solver.coupling=staggered']) == 'staggered'
+    assert _coupling(['--coupling', 'block', '--set', 'solver.coupling=staggered']) \
+        == 'staggered'
+    feed = str(ROOT / 'config' / 'traffic' / 'sample_wim.csv')
+    assert _coupling(['--traffic', feed]) == 'staggered'     # slots are admitted per step
+    with pytest.raises(ConfigError, match='solver.coupling'):
+        _coupling(['--traffic', feed, '--coupling', 'block'])
 
 
 NODE_CASES = [
