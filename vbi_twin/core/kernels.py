@@ -629,6 +629,20 @@ def run_steps(geo, edofs, prof, amp, wn, ph, kinks, mt, ct, ut, nm, veh, kin, u,
 
 
 @kernel
+def _step_in_place(geo, edofs, patch, mt, ct, ut, nm, u, v, a, x, f, load, u1, v1, a1, tmp,
+                   tmp2, dofs, wts, buf, buf2):
+    """One structural step of ``(u, v, a)`` in place with forces ``f`` at ``x`` (scratch given)."""
+    for i in range(u.shape[0]):
+        load[i] = 0.0
+    scatter(geo, edofs, patch, x, f, load, dofs, wts, buf, buf2)
+    structure_step(mt, ct, ut, nm, u, v, a, load, u1, v1, a1, tmp, tmp2)
+    for i in range(u.shape[0]):
+        u[i] = u1[i]
+        v[i] = v1[i]
+        a[i] = a1[i]
+
+
+@kernel
 def predict_surfaces(geo, edofs, prof, amp, wn, ph, kinks, mt, ct, ut, nm, u, v, a, xs, xds,
                      xprev, f, out):
     """
@@ -679,14 +693,8 @@ def predict_surfaces(geo, edofs, prof, amp, wn, ph, kinks, mt, ct, ut, nm, u, v,
             surface(geo, edofs, prof, amp, wn, ph, kinks, up, vp, ap, xs[j], xds[j],
                     xs[j - 1], dt, out[j], dofs, wts, buf, buf2)
         if j + 1 < n_block:
-            for i in range(n):
-                load[i] = 0.0
-            scatter(geo, edofs, prof[4], xs[j], f, load, dofs, wts, buf, buf2)
-            structure_step(mt, ct, ut, nm, uc, vc, ac, load, u1, v1, a1, tmp, tmp2)
-            for i in range(n):
-                uc[i] = u1[i]
-                vc[i] = v1[i]
-                ac[i] = a1[i]
+            _step_in_place(geo, edofs, prof[4], mt, ct, ut, nm, uc, vc, ac, xs[j], f, load,
+                           u1, v1, a1, tmp, tmp2, dofs, wts, buf, buf2)
 
 
 @kernel
@@ -716,16 +724,11 @@ def structure_steps(geo, edofs, patch, mt, ct, ut, nm, u, v, a, xs, fs, out_u, o
     tmp2 = np.zeros(n)
     load = np.zeros(n)
     for j in range(xs.shape[0]):
+        _step_in_place(geo, edofs, patch, mt, ct, ut, nm, u, v, a, xs[j], fs[j], load, u1, v1,
+                       a1, tmp, tmp2, dofs, wts, buf, buf2)
         for i in range(n):
-            load[i] = 0.0
-        scatter(geo, edofs, patch, xs[j], fs[j], load, dofs, wts, buf, buf2)
-        structure_step(mt, ct, ut, nm, u, v, a, load, u1, v1, a1, tmp, tmp2)
-        for i in range(n):
-            u[i] = u1[i]
-            v[i] = v1[i]
-            a[i] = a1[i]
-            out_u[j, i] = u1[i]
-            out_v[j, i] = v1[i]
+            out_u[j, i] = u[i]
+            out_v[j, i] = v[i]
 
 
 @kernel

@@ -124,7 +124,7 @@ def _rows(msg: Float64MultiArray, fields: str, head: int) -> tuple:
                                   f'{lay.data_offset}, expected R x n x 3 ({fields}) '
                                   f'after {head} + n header values')
     r, n = dims[0].size, dims[1].size
-    data = np.frombuffer(msg.data, dtype=float) if len(msg.data) else np.zeros(0)
+    data = np.asarray(msg.data, dtype=float)
     if data.size != head + n + r * n * 3:
         raise Rejected(MALFORMED, f'{data.size} values for a header of {head + n} and '
                                   f'{r} x {n} x 3')

@@ -317,6 +317,12 @@ _U32 = struct.Struct('<I')
 _STAMP = struct.Struct('<iI')
 
 
+def _stamp_bytes(k: int, dt: float) -> bytes:
+    """CDR of the stamp of step ``k`` (int32 sec, uint32 nanosec), as :func:`step_stamp`."""
+    ns = int(round(k * dt * 1e9))
+    return _STAMP.pack(ns // 1_000_000_000, ns % 1_000_000_000)
+
+
 def _cdr_string(text: str, offset: int) -> Tuple[bytes, int]:
     """CDR of a string starting at ``offset`` (payload-relative): padding, length, bytes, NUL."""
     data = text.encode('utf-8') + b'\x00'
@@ -379,10 +385,9 @@ class JointStateLayout:
                velocity: Optional[np.ndarray] = None,
                effort: Optional[np.ndarray] = None) -> bytes:
         """CDR bytes of the message stamped with step ``k`` (fields None are empty)."""
-        ns = int(round(k * dt * 1e9))
         fields = (position, velocity, effort)
         prefixes, _, _ = self._tail(tuple(f is not None for f in fields))
-        parts = [_ENCAP, _STAMP.pack(ns // 1_000_000_000, ns % 1_000_000_000), self.head]
+        parts = [_ENCAP, _stamp_bytes(k, dt), self.head]
         for pre, values in zip(prefixes, fields):
             parts.append(pre)
             if values is not None:
@@ -529,16 +534,13 @@ class PolygonLayout:
 
     def encode(self, k: int, dt: float, w: np.ndarray) -> bytes:
         """CDR bytes of the shape ``w`` (m, up +) at step ``k``."""
-        ns = int(round(k * dt * 1e9))
         self.pts[:, 2] = w
-        return b''.join((_ENCAP, _STAMP.pack(ns // 1_000_000_000, ns % 1_000_000_000),
-                         self.head, self.pts.tobytes()))
+        return b''.join((_ENCAP, _stamp_bytes(k, dt), self.head, self.pts.tobytes()))
 
 
 def clock_bytes(k: int, dt: float) -> bytes:
     """CDR bytes of the rosgraph_msgs/Clock of step ``k``."""
-    ns = int(round(k * dt * 1e9))
-    return _ENCAP + _STAMP.pack(ns // 1_000_000_000, ns % 1_000_000_000)
+    return _ENCAP + _stamp_bytes(k, dt)
 
 
 def polygon(stamp: Time, x: np.ndarray, w: np.ndarray) -> PolygonStamped:
