@@ -105,7 +105,7 @@ def bench_cold_cache(tmp: Path, env: dict) -> None:
 def bench_structure_reuse() -> None:
     """Time the structural build (assembly, modes, factors) against one run, serially."""
     import numpy as np
-    from vbi_twin.core import study
+    from vbi_twin.core import parametric as study
     from vbi_twin.core.config import VbiConfig
     from vbi_twin.core.model import build_model, structural_model
     from vbi_twin.study.runner import single_threaded_blas, warm_up

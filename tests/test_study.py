@@ -15,12 +15,14 @@ import numpy as np
 import pytest
 
 from vbi_twin import cli
-from vbi_twin.core import study
+from vbi_twin.core import parametric as study
+from vbi_twin.core.parametric import run as study_run
 from vbi_twin.core.config import VbiConfig, with_overrides
 from vbi_twin.core.errors import ConfigError
 from vbi_twin.core.foundation import foundation_for
 from vbi_twin.core.model import build_model
 from vbi_twin.core.simulate import simulate
+from vbi_twin.core.validation import yang_config
 from vbi_twin.study import runner
 
 #: Short runs of the case study for the tests.
@@ -87,17 +89,28 @@ def test_plan_has_one_case_per_combination_and_chunks_share_structures():
     assert len(chunks) < len(plan.cases)
 
 
-def test_stepper_path_reproduces_simulate():
-    cfg = study.yang_config('sprung_mass', free_vibration=0.1)
+def test_unloaded_springs_ring_at_the_discrete_newmark_frequency():
+    """The 'dropped' start: a body released off equilibrium on rigid road, closed form."""
+    cfg = with_overrides(yang_config('sprung_mass', free_vibration=0.1),
+                         {'vehicles.0.start_gap': 5.0})
     model = build_model(cfg)
-    ref = simulate(cfg, model)
-    arr = study._run_stepper(model, np.zeros(model.fleet.n_axles))
-    np.testing.assert_allclose(arr['deck_mid'], ref.deck_mid, rtol=0, atol=1e-15)
-    np.testing.assert_allclose(arr['f'], ref.contact_force, rtol=0, atol=1e-6)
+    mv, _, kv = model.fleet.veh[0, :3]
+    w = model.fleet.static_loads[0]
+    d = mv * cfg.solver.gravity / kv                  # springs unloaded: body 'd' above
+    res = simulate(cfg, model, body_offset=np.array([d]))
+    dt = cfg.solver.dt
+    omega = math.sqrt(kv / mv)
+    big_omega = 2.0 * math.atan(omega * dt / 2.0) / dt   # trapezoidal rule, amplitude kept
+    k = np.arange(int(0.4 / dt))                          # still on rigid road (5 m at 10 m/s)
+    expected = w - mv * omega ** 2 * d * np.cos(k * big_omega * dt)
+    np.testing.assert_allclose(res.contact_force[k, 0][1:], expected[1:], rtol=0,
+                               atol=1e-9 * w)
+    assert res.contact_force[0, 0] == w                   # row 0 is the static load
+    np.testing.assert_allclose(res.deck_mid[k], 0.0, atol=0.0)
 
 
 def test_start_on_slab_puts_the_rear_axle_at_the_slab_end():
-    model = study._shifted_start(build_model(FAST_CFG))
+    model = study_run._shifted_start(build_model(FAST_CFG))
     assert np.min(model.fleet.kin[:, 0]) == pytest.approx(0.0)
     assert np.max(model.fleet.kin[:, 0]) == pytest.approx(8.6)
 

@@ -16,9 +16,10 @@ from typing import List
 
 from vbi_twin.commands.common import add_config_args, config_from_args
 from vbi_twin.core.errors import ConfigError
-from vbi_twin.core.study import (DEFAULT_CLASSES, DEFAULT_DEPTHS, DEFAULT_ROUGH_PATCH,
-                                 DEFAULT_RUN_IN, DEFAULT_SEEDS, parse_speeds, parse_values,
-                                 plan_study, SPECS, STUDY_NAMES)
+from vbi_twin.core.parametric import (DEFAULT_CLASSES, DEFAULT_DEPTHS,
+                                      DEFAULT_ROUGH_PATCH, DEFAULT_RUN_IN, DEFAULT_SEEDS,
+                                      parse_speeds, parse_values, plan_study, SPECS,
+                                      STUDY_NAMES)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -132,7 +133,7 @@ def cmd_study(args: argparse.Namespace) -> int:
         if h:
             written.append(h)
         if name == 'roughness':
-            from vbi_twin.core.study import roughness_summary
+            from vbi_twin.core.parametric import roughness_summary
             written.append(runner.write_csv(out / 'roughness_summary.csv',
                                             roughness_summary(run.rows)))
         if not args.no_plots:

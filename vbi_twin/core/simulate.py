@@ -107,7 +107,8 @@ def initial_body_state(model: Model) -> np.ndarray:
     return z
 
 
-def simulate(cfg: VbiConfig, model: Optional[Model] = None) -> Result:
+def simulate(cfg: VbiConfig, model: Optional[Model] = None, *,
+             body_offset: Optional[np.ndarray] = None) -> Result:
     """
     Run one coupled crossing in-process with the compiled kernels.
 
@@ -116,7 +117,11 @@ def simulate(cfg: VbiConfig, model: Optional[Model] = None) -> Result:
     cfg : VbiConfig
         Configuration; the coupling scheme is ``cfg.solver.coupling``.
     model : Model, optional
-        A model already built from ``cfg``.
+        A model already built from ``cfg`` (e.g. with vehicles moved).
+    body_offset : ndarray, shape (n_axles,), optional
+        Initial body displacement (m, up +) added to the static equilibrium of each axle's
+        body (e.g. suspension springs unloaded at t = 0), with the body acceleration
+        ``-k_v offset / M_v`` that goes with it; the structures start at rest.
 
     Raises
     ------
@@ -134,6 +139,14 @@ def simulate(cfg: VbiConfig, model: Optional[Model] = None) -> Result:
     v = np.zeros(asm.n_free)
     a = np.zeros(asm.n_free)
     z = initial_body_state(model)
+    wheel0 = z[:, 0].copy()             # the surface under each wheel at t = 0
+    if body_offset is not None:
+        off = np.asarray(body_offset, dtype=float)
+        veh = model.fleet.veh
+        z[:, 0] += off
+        # the consistent initial acceleration of a body released off its equilibrium
+        inter = (veh[:, 4] > 0) & (veh[:, 0] > 0)
+        z[inter, 2] = -veh[inter, 2] * off[inter] / veh[inter, 0]
     probes = np.array([(x, side, 0) for x, side in model.probes]
                       + [(model.deck_mid, -1, 2), (model.deck_mid, 1, 2)], dtype=float)
     rec_n, rec_d, rec_w = kernels.record_operators(asm.geo, asm.edofs, probes)
@@ -147,7 +160,7 @@ def simulate(cfg: VbiConfig, model: Optional[Model] = None) -> Result:
     out_x[0] = x0
     out_f[0] = model.fleet.static_loads
     out_z[0] = z[:, 0]
-    out_s[0] = z[:, 0]
+    out_s[0] = wheel0
     sv = cfg.solver
     t0 = time.perf_counter()
     common = (asm.geo, asm.edofs, pa.prof, pa.amp, pa.wn, pa.ph, pa.kinks, sm.m_kernel,

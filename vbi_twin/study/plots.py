@@ -19,8 +19,8 @@ matplotlib.use('Agg')
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from vbi_twin.core.study import (AASHTO_LIMIT, curves, PAPER_BAND, roughness_summary,  # noqa: E402
-                                 variant_curve)
+from vbi_twin.core.parametric import (  # noqa: E402
+    AASHTO_LIMIT, curves, PAPER_BAND, roughness_summary, variant_curve)
 from vbi_twin.study.runner import StudyRun  # noqa: E402
 
 DPI = 120

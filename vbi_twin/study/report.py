@@ -19,9 +19,9 @@ import numpy as np
 from vbi_twin.core.config import VbiConfig
 from vbi_twin.core.foundation import foundation_for
 from vbi_twin.core.model import build_model
-from vbi_twin.core.study import (AASHTO_LIMIT, KMH_PER_MS, mapping_metrics, MappingMetrics,
-                                 PAPER_AMPLITUDE, paper_comparison, roughness_summary,
-                                 soil_label, variant_curve)
+from vbi_twin.core.parametric import (AASHTO_LIMIT, KMH_PER_MS, mapping_metrics,
+                                      MappingMetrics, PAPER_AMPLITUDE, paper_comparison,
+                                      roughness_summary, soil_label, variant_curve)
 from vbi_twin.study.runner import RunInfo, StudyRun
 
 PAPER_MAX = {100.0: 1.223, 120.0: 1.254}
@@ -412,7 +412,7 @@ def _study_section(run: StudyRun, out: Path, figures: Optional[Sequence[Path]]) 
     lines.append(f'CSV: `{name}.csv` ({len(run.rows)} rows)'
                  + (f', histories `{name}_history.csv`' if run.histories else '') + '.\n')
     if name in ('soil-modulus', 'shear-stiffness', 'slab-length'):
-        from vbi_twin.core.study import curves
+        from vbi_twin.core.parametric import curves
         c = curves(run.rows, run.plan.primary)
         rows = []
         for v in sorted(c):

@@ -3,7 +3,7 @@ Run the cases of the studies: in this process, in a local process pool, or on Da
 
 Every run is independent and deterministic, so the three ways give the same rows in the same
 order: work goes out in chunks of cases that share the structural model
-(:func:`vbi_twin.core.study.plan_chunks`, so that each worker assembles and factors the
+(:func:`vbi_twin.core.parametric.plan_chunks`, so that each worker assembles and factors the
 matrices of a configuration once, through the ``build_model`` cache), and the results are
 put back by their position in the input.
 
@@ -30,7 +30,7 @@ from typing import Any, Callable, Dict, List, Optional, Sequence, Union
 import numpy as np
 
 from vbi_twin.core.errors import ConfigError, VbiError
-from vbi_twin.core.study import Case, CaseResult, plan_chunks, run_chunk, StudyPlan
+from vbi_twin.core.parametric import Case, CaseResult, plan_chunks, run_chunk, StudyPlan
 
 _LOG = logging.getLogger(__name__)
 

@@ -1,0 +1,127 @@
+"""
+Running one case of a study: the coupled run and its flat result row.
+
+Every case goes through :func:`vbi_twin.core.simulate.simulate` (the one driver loop); the
+start variants of the diagnostics study change the model (``on-slab``: the vehicles moved) or
+the initial body state (``dropped``: suspension springs unloaded at t = 0).
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+import math
+from typing import Any, Dict, List, Sequence, Tuple
+
+import numpy as np
+
+from vbi_twin.core.foundation import foundation_for
+from vbi_twin.core.impact import impact_factor, quasi_static
+from vbi_twin.core.model import build_model, Model
+from vbi_twin.core.parametric.spec import Case, CaseResult, HL93_NOMINAL_LOADS
+from vbi_twin.core.simulate import simulate
+
+
+def _shifted_start(model: Model) -> Model:
+    """Return the model with the vehicles moved so that the rear axle starts at the slab end."""
+    kin = model.fleet.kin.copy()
+    for vi in np.unique(model.fleet.vehicle):
+        sel = model.fleet.vehicle == vi
+        d = kin[sel, 1][0]
+        rear = kin[sel, 0][np.argmin(d * kin[sel, 0])]
+        edge = 0.0 if d > 0 else model.config.corridor_length
+        kin[sel, 0] += edge - rear
+    return replace(model, fleet=replace(model.fleet, kin=kin))
+
+
+def _arrays(case: Case) -> Tuple[Model, Dict[str, np.ndarray]]:
+    model = build_model(case.config)
+    if case.start == 'on-slab':
+        model = _shifted_start(model)
+    offset = None
+    if case.start == 'dropped':
+        veh = model.fleet.veh
+        offset = np.where(veh[:, 4] > 0, veh[:, 0] * model.config.solver.gravity / veh[:, 2], 0.0)
+    res = simulate(case.config, model, body_offset=offset)
+    return model, {'t': res.t, 'x': res.x, 'f': res.contact_force, 'deck_mid': res.deck_mid,
+                   'deck_mid_static': res.deck_mid_static, 'deck_moment': res.deck_moment,
+                   'deck_moment_static': res.deck_moment_static, 'slab1_mid': res.slab1_mid,
+                   'slab2_mid': res.slab2_mid}
+
+
+def _alternative_factors(model: Model, a: Dict[str, np.ndarray]) -> Dict[str, float]:
+    """Other 1+IM definitions one could read into the paper's wording, from the same run."""
+    dyn, st = a['deck_mid'], a['deck_mid_static']
+    i = int(np.argmax(np.abs(dyn)))
+    out = {'impact_factor_at_peak': float(abs(dyn[i]) / abs(st[i])) if st[i] != 0 else math.nan}
+    veh = model.fleet.veh
+
+    def with_loads(loads: np.ndarray) -> float:
+        fleet = replace(model.fleet, veh=np.column_stack([veh[:, :5], loads]))
+        ws, _ = quasi_static(replace(model, fleet=fleet), a['x'])
+        return impact_factor(dyn, ws)
+
+    g = model.config.solver.gravity
+    out['impact_factor_body_static'] = with_loads(veh[:, 0] * g) if np.all(veh[:, 0] > 0) \
+        else math.nan
+    if model.config.vehicles[0].preset == 'hl93' and len(model.config.vehicles) == 1:
+        out['impact_factor_nominal_static'] = with_loads(np.array(HL93_NOMINAL_LOADS))
+    else:
+        out['impact_factor_nominal_static'] = math.nan
+    x0, x1 = model.structure.span('deck')
+    span = x1 - x0
+    ei = model.deck_ei
+    out['impact_factor_total_static'] = float(
+        np.max(np.abs(dyn)) / (np.sum(veh[:, 5]) * span ** 3 / (48.0 * ei)))
+    return out
+
+
+def run_case(case: Case) -> CaseResult:
+    """
+    Run one case and return its flat row (and its histories for history cases).
+
+    Row keys: the case identification, the foundation constants actually used, the
+    deflection- and moment-based 1+IM, the peaks (m, N m; up +), the contact-force extremes
+    (N, compression +; ``lift_off`` when the minimum is negative) and the step count; the
+    diagnostics add alternative 1+IM definitions.  No wall times: rows are reproducible.
+    """
+    cfg = case.config
+    model, a = _arrays(case)
+    f = a['f'][1:]
+    i = int(np.argmin(a['deck_mid']))
+    fd = foundation_for(cfg.slab, cfg.soil)
+    row: Dict[str, Any] = {
+        'study': case.study, 'variant': case.variant, 'case': case.index,
+        'param': case.param, 'value': case.value, 'speed_kmh': case.speed_kmh,
+        'speed_ms': cfg.vehicles[0].speed, 'seed': case.seed,
+        'iso_class': cfg.profile.iso_class if cfg.profile.kind == 'iso8608' else '',
+        'start': case.start,
+        'mapping': cfg.soil.mapping, 'soil_depth_m': cfg.soil.depth,
+        'soil_modulus_Pa': cfg.soil.modulus, 'winkler_Pa': fd.winkler, 'shear_N': fd.shear,
+        'foundation_mass_kg_m': fd.mass, 'slab_length_m': cfg.slab.length,
+        'deck_span_m': cfg.deck.span,
+        'impact_factor': impact_factor(a['deck_mid'], a['deck_mid_static']),
+        'impact_factor_moment': impact_factor(a['deck_moment'], a['deck_moment_static']),
+        'deck_midspan_min_m': float(a['deck_mid'][i]),
+        'deck_midspan_static_min_m': float(np.min(a['deck_mid_static'])),
+        't_deck_midspan_min_s': float(a['t'][i]),
+        'deck_moment_max_Nm': float(np.max(a['deck_moment'])),
+        'deck_moment_static_max_Nm': float(np.max(a['deck_moment_static'])),
+        'slab1_midspan_min_m': float(np.min(a['slab1_mid'])),
+        'slab2_midspan_min_m': float(np.min(a['slab2_mid'])),
+        'contact_force_min_N': float(np.min(f)) if f.size else 0.0,
+        'contact_force_max_N': float(np.max(f)) if f.size else 0.0,
+        'lift_off': bool(f.size and float(np.min(f)) < 0.0),
+        'steps': int(len(a['t']) - 1),
+    }
+    if case.extras:
+        row.update(_alternative_factors(model, a))
+    hist = None
+    if case.history:
+        hist = {k: np.asarray(a[k]).copy() for k in
+                ('t', 'deck_mid', 'deck_mid_static', 'slab1_mid', 'slab2_mid')}
+    return CaseResult(case.index, row, hist)
+
+
+def run_chunk(cases: Sequence[Case]) -> List[CaseResult]:
+    """Run cases one after the other in this process (they share cached structures)."""
+    return [run_case(c) for c in cases]
