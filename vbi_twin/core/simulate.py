@@ -13,10 +13,19 @@ import numpy as np
 from vbi_twin.core import kernels
 from vbi_twin.core.config import VbiConfig
 from vbi_twin.core.errors import DivergenceError
-from vbi_twin.core.impact import impact_factor, quasi_static
+from vbi_twin.core.impact import impact_factor
+from vbi_twin.core.responses import quasi_static
 from vbi_twin.core.model import build_model, Model
 
 _LOG = logging.getLogger(__name__)
+
+#: Keys of a run's summary, in order: :meth:`Result.summary`, ``vbi-twin crossing --json``,
+#: the monitor node's result and ``vbi-twin launch --json`` (the one list of them).
+SUMMARY_KEYS = ('impact_factor', 'impact_factor_moment', 'deck_midspan_min_m',
+                'deck_midspan_static_min_m', 't_deck_midspan_min_s', 'deck_moment_max_Nm',
+                'deck_moment_static_max_Nm', 'slab1_midspan_min_m', 'slab2_midspan_min_m',
+                'contact_force_min_N', 'contact_force_max_N', 'lift_off', 'steps', 'iterations',
+                'wall_s')
 
 
 @dataclass(frozen=True)
@@ -76,10 +85,10 @@ class Result:
         return impact_factor(self.deck_moment, self.deck_moment_static)
 
     def summary(self) -> Dict[str, Any]:
-        """Scalar results (the keys of ``vbi-twin crossing --json``)."""
+        """Scalar results, with the keys of :data:`SUMMARY_KEYS` in that order."""
         i = int(np.argmin(self.deck_mid))
         f = self.contact_force[1:]
-        return {
+        out = {
             'impact_factor': self.impact_factor,
             'impact_factor_moment': self.impact_factor_moment,
             'deck_midspan_min_m': float(self.deck_mid[i]),
@@ -96,6 +105,8 @@ class Result:
             'iterations': int(self.iterations),
             'wall_s': float(self.wall_s),
         }
+        assert tuple(out) == SUMMARY_KEYS
+        return out
 
 
 def initial_body_state(model: Model) -> np.ndarray:

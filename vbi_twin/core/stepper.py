@@ -286,7 +286,7 @@ def warm_up(model: Model, steps: int = 2) -> float:
         cache had them.
 
     """
-    from vbi_twin.core.impact import quasi_static
+    from vbi_twin.core.responses import quasi_static
     t0 = time.perf_counter()
     cs = CoupledStepper(model)
     xs = [cs.x]

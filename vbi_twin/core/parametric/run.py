@@ -15,7 +15,8 @@ from typing import Any, Dict, List, Sequence, Tuple
 import numpy as np
 
 from vbi_twin.core.foundation import foundation_for
-from vbi_twin.core.impact import impact_factor, quasi_static
+from vbi_twin.core.impact import impact_factor
+from vbi_twin.core.responses import quasi_static
 from vbi_twin.core.model import build_model, Model
 from vbi_twin.core.parametric.spec import Case, CaseResult, HL93_NOMINAL_LOADS
 from vbi_twin.core.simulate import simulate
