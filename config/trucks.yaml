@@ -1,5 +1,6 @@
 # Truck presets, to be combined with a bridge file:
-#   vbi-twin crossing --config config/la_son_tuy_loan.yaml --config-vehicles config/trucks.yaml
+#   vbi-twin crossing --config config/la_son_tuy_loan.yaml --config config/trucks.yaml \
+#       --set 'vehicles.names=[hl93,platoon_2]'
 # Each entry is a vehicle in the vehicles block; 'names' selects which ones cross.
 /**:
   ros__parameters:

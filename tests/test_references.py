@@ -1,9 +1,10 @@
 """
 Check the model against independent references: tables, closed forms, the reference CSV.
 
-Reference numbers are typed in from their sources (paper Table 2, the design brief's section 2)
-or computed by closed forms here; the reference history is the analytic series in
-vbi_twin/data (see vbi_twin/data/SOURCES.md).
+Reference numbers are typed in from their sources (paper Table 2; Fryba's moving-force series
+and the coupled sprung-mass run of the Yang et al. (2004) case for the paper's validation beam)
+or computed by closed forms here; the reference history is the analytic series in vbi_twin/data
+(see vbi_twin/data/SOURCES.md).
 """
 
 import math

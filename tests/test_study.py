@@ -30,7 +30,7 @@ FAST = ('--set', 'deck.n_elements=10', '--set', 'solver.free_vibration=0.2')
 FAST_CFG = with_overrides(VbiConfig(), {'deck.n_elements': 10, 'solver.free_vibration': 0.2})
 
 #: Yang et al. (2004) beam under a moving force at 10 m/s: Fryba series peak / P L^3 / 48 EI
-#: (design brief section 2, independent of our code).
+#: (Fryba's 100-mode series, independent of our code).
 YANG_DAF = 1.277637e-3 / 1.161222e-3
 
 

@@ -32,9 +32,9 @@ TABLE2_TBT = (13.8162, 14.1709, 17.0326, 34.3963, 100.5564, 314.9778)
 YANG_DECK = DeckConfig(span=25.0, area=2.0, inertia=0.12, modulus=27.5e9, density=2400.0,
                        n_elements=10)
 YANG_AXLE = AxleConfig(body_mass=1200.0, wheel_mass=0.0, stiffness=500e3, damping=0.0)
-YANG_MOVING_FORCE_PEAK = 1.277637e-3   # m, downward (design brief section 2, 100-mode series)
+YANG_MOVING_FORCE_PEAK = 1.277637e-3   # m, downward (Fryba's series, 100 modes)
 YANG_MOVING_FORCE_T_PEAK = 1.310
-YANG_SPRUNG_MIN = -1.2738e-3           # m (design brief section 2, coupled FE, 10 elements)
+YANG_SPRUNG_MIN = -1.2738e-3           # m (Yang et al. 2004 case: coupled FE, 10 elements)
 REFERENCE_CSV = 'analytic_moving_force_yang2004.csv'
 
 
@@ -215,7 +215,8 @@ def sprung_mass_checks() -> List[Check]:
     """Check the sprung mass on the validation beam against the coupled FE reference."""
     res = simulate(yang_config('sprung_mass', free_vibration=0.0))
     return [Check('sprung mass: midspan minimum (10 el, dt 1 ms)', YANG_SPRUNG_MIN,
-                  float(np.min(res.deck_mid)), 5e-3, 'design brief: coupled FE, 10 elements')]
+                  float(np.min(res.deck_mid)), 5e-3,
+                  'Yang et al. 2004 case: coupled FE, 10 elements')]
 
 
 SUITE: List[Callable[[], List[Check]]] = [frequency_checks, static_checks, moving_force_checks,
