@@ -7,7 +7,14 @@ The ``traffic`` subcommand: run a weigh-in-motion feed through the twin in-proce
 the configuration (:class:`vbi_twin.core.stream.TrafficStream`) and reports every crossing's
 1+IM with the vehicles involved and a flag above the limit.  With ``--out DIR`` the crossings
 are appended to ``DIR/crossings.csv`` as they complete and the counters are written to
-``DIR/traffic_stats.json``.
+``DIR/traffic_stats.json``.  Results stream: each crossing is printed (and written) when it
+completes and none is kept, also with ``--json``, whose one object lists the ``results``
+first, as they come, and the counters after them.
+
+Exit codes: 0 at least one crossing; 1 no crossing (every record rejected or unusable: the
+reason is printed); 2 bad options (checked before anything runs), a missing or unreadable
+feed, a feed without records, a CSV header without a required column or with one twice,
+an ``--out`` that is no writable directory.
 """
 
 from __future__ import annotations
@@ -15,16 +22,19 @@ from __future__ import annotations
 import argparse
 import itertools
 import json
+import math
 from pathlib import Path
 import sys
+import tempfile
 import time
-from typing import Any, Dict, List
+from typing import Any, Dict, List, Optional
 
-from vbi_twin.commands.common import add_config_args, config_from_args, print_json
-from vbi_twin.core.errors import ConfigError
+from vbi_twin.commands.common import _finite, _json_default, add_config_args, config_from_args
+from vbi_twin.core.errors import ConfigError, VbiError
 from vbi_twin.core.stream import CROSSING_COLUMNS, LIMIT, TrafficStream
-from vbi_twin.core.traffic import KMH_MS, vehicles_from_records
-from vbi_twin.io.traffic import CrossingCsv, detect_format, FeedStats, read_feed, TMG_HEADWAY
+from vbi_twin.core.traffic import KMH_MS, LIMITS, vehicles_from_records
+from vbi_twin.io.traffic import CrossingCsv, detect_file_format, FeedStats, read_feed
+from vbi_twin.io.traffic import TMG_HEADWAY
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -49,23 +59,118 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help='TMG: speed of records whose open field is blank')
     p.add_argument('--start-gap', type=float, default=5.0, metavar='M',
                    help='rigid road before the corridor at entry (m, default 5)')
-    p.add_argument('--json', action='store_true', help='print one JSON object')
+    p.add_argument('--json', action='store_true',
+                   help='print one JSON object (its results stream first, then the counters)')
     p.set_defaults(func=cmd_traffic)
+
+
+def check_options(args: argparse.Namespace) -> None:
+    """
+    Check the numeric options before anything runs.
+
+    Raises
+    ------
+    ConfigError
+        For ``--limit`` < 1, a ``--flag-above`` that is not a finite number > 0, a
+        ``--headway`` outside (0, 3600] s, a ``--default-speed-kmh`` outside the record speed
+        limits (:data:`vbi_twin.core.traffic.LIMITS`) or a ``--start-gap`` outside
+        [0, 10000] m (NaN is outside every range).
+
+    """
+    if args.limit is not None and args.limit < 1:
+        raise ConfigError('--limit', args.limit, 'a count >= 1')
+    if not (math.isfinite(args.flag_above) and args.flag_above > 0.0):
+        raise ConfigError('--flag-above', args.flag_above, 'a finite 1+IM > 0')
+    if not (math.isfinite(args.headway) and 0.0 < args.headway <= 3600.0):
+        raise ConfigError('--headway', args.headway, 'a time in (0, 3600] s')
+    lo, hi = (v / KMH_MS for v in LIMITS['speed'])
+    v = args.default_speed_kmh
+    if v is not None and not (math.isfinite(v) and lo - 1e-9 <= v <= hi + 1e-9):
+        raise ConfigError('--default-speed-kmh', v, f'a speed in [{lo:g}, {hi:g}] km/h')
+    if not (math.isfinite(args.start_gap) and 0.0 <= args.start_gap <= 1e4):
+        raise ConfigError('--start-gap', args.start_gap, 'a distance in [0, 10000] m')
+
+
+def check_out(out: str) -> Path:
+    """
+    Make the ``--out`` directory and check that its two files can be written.
+
+    Raises
+    ------
+    ConfigError
+        If ``out`` is a file, cannot be created or is not writable, or one of its two output
+        names is taken by something that is no file.
+
+    """
+    d = Path(out)
+    if d.exists() and not d.is_dir():
+        raise ConfigError('--out', out, 'a directory (this path is a file)')
+    try:
+        d.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=d):
+            pass
+    except OSError as exc:
+        raise ConfigError('--out', out, f'a directory that can be created and written '
+                                        f'({exc.strerror or exc})') from None
+    for name in ('crossings.csv', 'traffic_stats.json'):
+        if (d / name).exists() and not (d / name).is_file():
+            raise ConfigError('--out', out, f'a directory where {name} can be written '
+                                            f'({d / name} is no file)')
+    return d
+
+
+class JsonResults:
+    """Print one JSON object whose ``results`` list streams, one row per line."""
+
+    def __init__(self) -> None:
+        self.rows = 0
+
+    def write(self, row: Dict[str, Any]) -> None:
+        """Print one result row (non-finite floats as null)."""
+        text = json.dumps(_finite(row), default=_json_default)
+        sys.stdout.write(('{\n  "results": [\n    ' if self.rows == 0 else ',\n    ') + text)
+        sys.stdout.flush()
+        self.rows += 1
+
+    def close(self, summary: Dict[str, Any]) -> None:
+        """Close the list and print the other keys of the object (``summary``, not empty)."""
+        rest = json.dumps(_finite(summary), default=_json_default, indent=2)
+        head = '\n  ],' if self.rows else '{\n  "results": [],'
+        sys.stdout.write(head + rest[1:] + '\n')
+
+
+def empty_result(feed_stats: FeedStats, unusable: List[str], stream: Any) -> str:
+    """Return the reason a run has no crossing, for its error message."""
+    parts = []
+    if feed_stats.total_rejected:
+        parts.append(f'{feed_stats.total_rejected} records rejected '
+                     f'({feed_stats.reasons_text()}; last: {feed_stats.last_rejection})')
+    if unusable:
+        parts.append(f'{len(unusable)} records unusable as vehicles (last: {unusable[-1]})')
+    st = stream.stats
+    if st.late or st.invalid:
+        parts.append(f'{st.late} vehicles late, {st.invalid} too stiff for the time step')
+    head = 'no usable vehicle in the feed' if st.admitted == 0 else \
+        f'no crossing completed ({st.admitted} vehicles admitted)'
+    return head + (': ' + '; '.join(parts) if parts else '')
 
 
 def cmd_traffic(args: argparse.Namespace) -> int:
     """Run the feed and report the crossings."""
+    check_options(args)
     cfg = config_from_args(args)
     path = Path(args.feed)
     if not path.is_file():
         raise ConfigError('FEED', str(path), 'an existing feed file')
-    if args.limit is not None and args.limit < 0:
-        raise ConfigError('--limit', args.limit, 'a count >= 0')
+    out = check_out(args.out) if args.out else None
     options: Dict[str, Any] = {}
     fmt = args.format
     if fmt == 'auto':
-        with open(path, encoding='utf-8', errors='replace') as fh:
-            fmt = detect_format(list(itertools.islice(fh, 50)))
+        try:
+            fmt = detect_file_format(path)
+        except OSError as exc:
+            raise ConfigError('FEED', str(path), f'a readable feed file ({exc.strerror})'
+                              ) from None
     if fmt != 'csv':
         options['headway'] = args.headway
         if args.default_speed_kmh is not None:
@@ -74,22 +179,27 @@ def cmd_traffic(args: argparse.Namespace) -> int:
     records = read_feed(path, fmt, feed_stats, **options)
     if args.limit is not None:
         records = itertools.islice(records, args.limit)
-    unusable: List[int] = []
-    vehicles = vehicles_from_records(records, start_gap=args.start_gap,
-                                     gravity=cfg.solver.gravity,
-                                     on_error=lambda rec, exc: unusable.append(rec.line))
+    unusable: List[str] = []
+    vehicles = vehicles_from_records(
+        records, start_gap=args.start_gap, gravity=cfg.solver.gravity,
+        on_error=lambda rec, exc: unusable.append(f'line {rec.line}: {exc}'))
     stream = TrafficStream(cfg, vehicles, engine=args.engine, limit=args.flag_above)
-    csv_out = CrossingCsv(Path(args.out) / 'crossings.csv', CROSSING_COLUMNS) if args.out \
-        else None
-    rows = []
+    try:
+        csv_out = CrossingCsv(out / 'crossings.csv', CROSSING_COLUMNS) if out else None
+    except OSError as exc:
+        raise ConfigError('--out', args.out, f'a writable directory ({exc})') from None
+    json_out: Optional[JsonResults] = JsonResults() if args.json else None
+    crossings = 0
     t0 = time.perf_counter()
     try:
         for res in stream:
             row = res.as_row()
-            rows.append(row)
+            crossings += 1
             if csv_out is not None:
                 csv_out.write(row)
-            if not args.json:
+            if json_out is not None:
+                json_out.write(row)
+            else:
                 flag = ' FLAG' if res.exceeds_limit or res.exceeds_limit_moment else ''
                 sys.stdout.write(
                     f'crossing {res.index:4d}  t {res.t_start:9.2f}-{res.t_end:9.2f} s  '
@@ -100,26 +210,32 @@ def cmd_traffic(args: argparse.Namespace) -> int:
         if csv_out is not None:
             csv_out.close()
     wall = time.perf_counter() - t0
+    if feed_stats.accepted == 0 and feed_stats.total_rejected == 0:
+        raise ConfigError('FEED', str(path), f'a feed with at least one record (its '
+                                             f'{feed_stats.lines} lines are blank, comments or '
+                                             'a header)')
     summary = {
         'feed': str(path), 'format': fmt, 'feed_stats': feed_stats.as_dict(),
         'unusable_records': len(unusable), 'stream_stats': stream.stats.as_dict(),
-        'crossings': len(rows), 'flagged': stream.stats.flagged, 'limit': args.flag_above,
+        'crossings': crossings, 'flagged': stream.stats.flagged, 'limit': args.flag_above,
         'simulated_s': stream.bridge.t, 'wall_s': wall,
-        'crossings_csv': str(Path(args.out) / 'crossings.csv') if args.out else None,
+        'crossings_csv': str(out / 'crossings.csv') if out else None,
     }
-    if args.out:
-        (Path(args.out) / 'traffic_stats.json').write_text(json.dumps(summary, indent=2) + '\n')
-    if args.json:
-        print_json({**summary, 'results': rows})
-        return 0
-    fs = feed_stats.as_dict()
-    reasons = ', '.join(f'{k} {v}' for k, v in fs['rejected_by_reason'].items() if v)
-    sys.stdout.write(
-        f'feed {path} ({fmt}): {fs["accepted"]} records accepted, {fs["rejected"]} rejected'
-        f'{" (" + reasons + ")" if reasons else ""}, {fs["skipped"]} lines skipped\n'
-        f'{len(rows)} crossings of {stream.stats.admitted} vehicles, {stream.stats.flagged} '
-        f'flagged above 1+IM = {args.flag_above:g}; {stream.bridge.t:.1f} s simulated in '
-        f'{wall:.1f} s\n')
-    if args.out:
-        sys.stdout.write(f'crossings appended to {Path(args.out) / "crossings.csv"}\n')
+    if out:
+        (out / 'traffic_stats.json').write_text(json.dumps(summary, indent=2) + '\n')
+    if json_out is not None:
+        json_out.close(summary)
+    else:
+        fs = feed_stats.as_dict()
+        reasons = feed_stats.reasons_text()
+        sys.stdout.write(
+            f'feed {path} ({fmt}): {fs["accepted"]} records accepted, {fs["rejected"]} rejected'
+            f'{" (" + reasons + ")" if reasons else ""}, {fs["skipped"]} lines skipped\n'
+            f'{crossings} crossings of {stream.stats.admitted} vehicles, '
+            f'{stream.stats.flagged} flagged above 1+IM = {args.flag_above:g}; '
+            f'{stream.bridge.t:.1f} s simulated in {wall:.1f} s\n')
+        if out:
+            sys.stdout.write(f'crossings appended to {out / "crossings.csv"}\n')
+    if crossings == 0:
+        raise VbiError(empty_result(feed_stats, unusable, stream))
     return 0

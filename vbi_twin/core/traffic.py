@@ -70,12 +70,35 @@ KMH_MS = 1.0 / 3.6
 #: Largest spacing (m) between consecutive axles of one group (96 in).
 GROUP_SPACING = 96 * 0.0254
 
-#: Plausibility limits of a record; values outside are impossible and the record is rejected.
+#: Physical limits of a record: a value outside ``[low, high]`` (or not finite) cannot come
+#: from a vehicle on the road (a sensor or transmission fault), and the record is rejected
+#: (reason ``range``).  They are wide on purpose: every vehicle of FHWA classes 1-13 in
+#: service, legal or on an overweight permit, passes.  The reason of each bound:
+#:
+#: ``speed`` 1-200 km/h (m/s): below 1 km/h the vehicle stands on the sensor and no weight is
+#: measured; 200 km/h is above the top speed of any vehicle weighed in service (trucks are
+#: governed to about 90-130 km/h) and the top of WIM speed ranges.
+#: ``axle_load`` 0.5-300 kN per axle: 0.5 kN (112 lb, 51 kg) is below the axle of the lightest
+#: motorcycle with its rider (class 1, about 0.8 kN per axle), so a 1-3 lb axle is a fault;
+#: 300 kN (67 kips, 30.6 t) is above the heaviest axle lines of heavy-haul modular trailers
+#: (about 30 t) and over three times the US legal single axle (20 kips, 89 kN).
+#: ``gross`` 1-2000 kN: 1 kN (225 lb, 102 kg) is the lightest motorcycle with rider;
+#: 2000 kN (450 kips, 204 t) is 5.6 times the US federal legal gross weight (80 kips); heavier
+#: loads move as escorted superloads on more axle lines than a record holds.
+#: ``axle_spacing`` 0.5-30 m between consecutive axles: two axles closer than the diameter of
+#: the smallest road wheels (about 0.5 m) cannot exist; 30 m is twice the longest spacing of a
+#: regular combination (tractor drive axles to the bogie of a 16.2 m, 53 ft, semitrailer).
+#: ``wheelbase`` 0-60 m front to rear axle: a one-axle record has 0; the longest vehicles on
+#: public roads, triple road trains, are 53.5 m long overall.
+#: ``n_axles`` 1-20: the TMG record holds up to 13; 20 leaves room for long permit trucks.
+#: ``time`` 0-1e7 s (116 days) from the start of the feed.
+#: ``vehicle_class`` 1-13: the FHWA 13-category scheme.
 LIMITS = {
     'speed': (1.0 * KMH_MS, 200.0 * KMH_MS),   # m/s
-    'axle_load': (1.0, 400e3),                 # N per axle (> 0, below 400 kN)
-    'axle_spacing': (0.3, 30.0),               # m between consecutive axles
-    'wheelbase': (0.0, 100.0),                 # m front to rear axle
+    'axle_load': (0.5e3, 300e3),               # N per axle
+    'gross': (1.0e3, 2000e3),                  # N, sum of the axle loads
+    'axle_spacing': (0.5, 30.0),               # m between consecutive axles
+    'wheelbase': (0.0, 60.0),                  # m front to rear axle
     'n_axles': (1, 20),
     'time': (0.0, 1e7),                        # s from the start of the feed
     'vehicle_class': (1, 13),                  # FHWA classes
@@ -172,7 +195,9 @@ def check_record(rec: TrafficRecord) -> Optional[Tuple[str, str]]:
     if bad('time', rec.time_s):
         return 'range', f'time {rec.time_s!r} s'
     if bad('speed', rec.speed):
-        return 'range', f'speed {rec.speed!r} m/s ({rec.speed / KMH_MS:.4g} km/h)'
+        lo, hi = LIMITS['speed']
+        return 'range', (f'speed {rec.speed:.6g} m/s ({rec.speed / KMH_MS:.4g} km/h; allowed '
+                         f'{lo / KMH_MS:g} to {hi / KMH_MS:g} km/h)')
     if rec.direction not in (1, -1):
         return 'range', f'direction {rec.direction!r}'
     if isinstance(rec.lane, bool) or not isinstance(rec.lane, int) or rec.lane < 1:
@@ -181,12 +206,19 @@ def check_record(rec: TrafficRecord) -> Optional[Tuple[str, str]]:
         return 'range', f'vehicle class {rec.vehicle_class!r}'
     for i, w in enumerate(rec.axle_loads):
         if bad('axle_load', w):
-            return 'range', f'axle {i + 1} load {w!r} N'
+            lo, hi = LIMITS['axle_load']
+            return 'range', (f'axle {i + 1} load {w:.6g} N (allowed {lo / 1e3:g} to '
+                             f'{hi / 1e3:g} kN per axle)')
+    if bad('gross', rec.gross):
+        lo, hi = LIMITS['gross']
+        return 'range', f'gross weight {rec.gross:.6g} N (allowed {lo / 1e3:g} to {hi / 1e3:g} kN)'
     for i, s in enumerate(rec.axle_spacings):
         if bad('axle_spacing', s):
-            return 'range', f'spacing {i + 1}-{i + 2} = {s!r} m'
+            lo, hi = LIMITS['axle_spacing']
+            return 'range', f'spacing {i + 1}-{i + 2} = {s:.6g} m (allowed {lo:g} to {hi:g} m)'
     if bad('wheelbase', rec.wheelbase):
-        return 'range', f'wheelbase {rec.wheelbase!r} m'
+        lo, hi = LIMITS['wheelbase']
+        return 'range', f'wheelbase {rec.wheelbase:.6g} m (allowed {lo:g} to {hi:g} m)'
     return None
 
 

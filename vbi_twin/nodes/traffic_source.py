@@ -101,22 +101,30 @@ class TrafficSource:
         m.publish(self.pub, String(data=json.dumps(msg)), self.node.get_logger())
 
     def _on_record(self, msg: String) -> None:
-        rec = self.live.parse(msg.data)
+        """Take one live record; whatever it holds, a bad one is counted and logged."""
+        try:
+            rec = self.live.parse(msg.data)
+        except Exception as exc:  # parse does not raise: a last guard keeps the node alive
+            self.live.stats.reject(self.live.number, 'format', f'{type(exc).__name__}: {exc}')
+            self.node.get_logger().warning(
+                f'record {self.live.number} on {self.topic} skipped: {type(exc).__name__}: '
+                f'{exc}')
+            return
         if rec is None:
             return
         try:
             v = record_to_vehicle(rec, start_gap=self.start_gap, gravity=self.gravity)
-        except ConfigError as exc:
+            # a vehicle cannot enter before the steps already announced: it enters at once
+            earliest = (max(self.node.k, 0) + 6) * self.dt
+            if v.entry_time < earliest:
+                v = VehicleConfig(preset=v.preset, speed=v.speed, entry_time=earliest,
+                                  direction=v.direction, start_gap=v.start_gap, axles=v.axles,
+                                  name=v.name)
+                self.live_retimed += 1
+        except Exception as exc:  # ConfigError, or anything else: the record only is lost
             self.unusable += 1
             self.node.get_logger().warning(f'record {rec.line} on {self.topic} skipped: {exc}')
             return
-        # a vehicle cannot enter before the steps already announced: it enters at once
-        earliest = (max(self.node.k, 0) + 6) * self.dt
-        if v.entry_time < earliest:
-            self.live_retimed += 1
-            v = VehicleConfig(preset=v.preset, speed=v.speed, entry_time=earliest,
-                              direction=v.direction, start_gap=v.start_gap, axles=v.axles,
-                              name=v.name)
         self.fleet.extend([v])
 
     def values(self) -> Dict[str, Any]:
