@@ -10,7 +10,7 @@ import csv
 from typing import Dict, Iterator, List, Mapping, Optional, Sequence
 
 from vbi_twin.core.errors import ConfigError
-from vbi_twin.core.traffic import KMH_MS, TrafficRecord
+from vbi_twin.core.records import KMH_MS, TrafficRecord
 from vbi_twin.io.feed_lines import (BOM, data_lines, FeedStats, finish, lane_direction,
                                     MAX_LINE, parse_float, parse_float_list, parse_int,
                                     RecordError, Source, TimeOrder)

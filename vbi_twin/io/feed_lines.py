@@ -18,7 +18,7 @@ import os
 from typing import Any, Dict, Iterable, Iterator, Mapping, Optional, Tuple, Union
 
 from vbi_twin.core.errors import VbiError
-from vbi_twin.core.traffic import check_record, TrafficRecord
+from vbi_twin.core.records import check_record, TrafficRecord
 
 # every reader logs as the feed module, whichever file holds its code
 _LOG = logging.getLogger('vbi_twin.io.traffic')

@@ -14,7 +14,7 @@ import math
 from typing import Iterator, Mapping, Optional, Tuple
 
 from vbi_twin.core.errors import ConfigError
-from vbi_twin.core.traffic import FT_M, LBF_N, MPH_MS, TrafficRecord
+from vbi_twin.core.records import FT_M, LBF_N, MPH_MS, TrafficRecord
 from vbi_twin.io.feed_lines import (data_lines, FeedStats, finish, parse_float, parse_int,
                                     RecordError, Source, TimeOrder)
 

@@ -122,7 +122,7 @@ from pathlib import Path
 from typing import Any, Iterable, Iterator, Mapping, Optional, Sequence, TextIO, Union
 
 from vbi_twin.core.errors import ConfigError, VbiError
-from vbi_twin.core.traffic import TrafficRecord
+from vbi_twin.core.records import TrafficRecord
 from vbi_twin.io.feed_csv import CSV_COLUMNS, LiveCsvRecords, read_csv
 from vbi_twin.io.feed_lines import (BOM, FeedStats, lane_direction, MAX_LINE, read_lines,
                                     REASONS, RecordError, Source, TimeOrder)
