@@ -24,7 +24,13 @@ reasons:
 ``lane``     no travel direction for the record's lane or direction code
 
 Blank lines and lines starting with ``#`` are skipped without counting as rejections (real TMAS
-files have no comments; the convenience is for annotated samples).
+files have no comments; the convenience is for annotated samples).  The only error a reader
+raises is the :class:`~vbi_twin.core.errors.ConfigError` of a CSV file whose header (its first
+data line) lacks a required column or names a column twice: the whole feed is then unusable.
+
+The readers live in :mod:`vbi_twin.io.feed_csv` (CSV file and live records),
+:mod:`vbi_twin.io.feed_tmg` (TMG weight records) and :mod:`vbi_twin.io.feed_lines` (lines,
+counters, fields); this module gathers them, guesses the format and writes the summary.
 
 CSV format (``--format csv``)
 -----------------------------
