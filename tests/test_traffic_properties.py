@@ -11,9 +11,10 @@ physical limits.
 """
 
 from hypothesis import given, HealthCheck, settings, strategies as st
+import pytest
 
 from vbi_twin.core.errors import ConfigError
-from vbi_twin.core.traffic import check_record
+from vbi_twin.core.traffic import check_record, LIMITS, record_to_vehicle, TrafficRecord
 from vbi_twin.io import traffic as tio
 
 HEAD = 'time_s,lane,speed_kmh,class,axle_loads_kN,axle_spacings_m'
@@ -178,3 +179,27 @@ def test_read_feed_of_any_file(tmp_path_factory, data, fmt, prefix, long_line):
     _check_stats(stats, recs)
     if long_line > 4096:        # the documented line limit
         assert stats.rejected['size'] >= 1
+
+
+@st.composite
+def plausible_record(draw):
+    """Draw a record anywhere inside the physical limits (bounds included)."""
+    def within(name):
+        lo, hi = LIMITS[name]
+        return st.one_of(st.sampled_from([lo, hi]), st.floats(lo, hi))
+    n = draw(st.integers(1, 20))
+    return TrafficRecord(draw(within('time')), draw(st.integers(1, 9)), draw(within('speed')),
+                         draw(st.sampled_from([1, -1])),
+                         draw(st.lists(within('axle_spacing'), min_size=n - 1, max_size=n - 1)),
+                         draw(st.lists(within('axle_load'), min_size=n, max_size=n)),
+                         draw(st.integers(1, 13)), 1)
+
+
+@SETTINGS
+@given(plausible_record(), st.floats(0.0, 1e4))
+def test_every_record_within_the_limits_becomes_a_vehicle(rec, start_gap):
+    if check_record(rec) is not None:     # the gross weight or the wheelbase is over
+        return
+    v = record_to_vehicle(rec, start_gap=start_gap)
+    assert len(v.axles) == rec.n_axles
+    assert sum(a.mass for a in v.axles) * 9.81 == pytest.approx(rec.gross, rel=1e-9)
