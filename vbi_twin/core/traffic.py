@@ -1,8 +1,9 @@
 """
 Traffic records and the rule that turns a weighed vehicle into a sprung-mass vehicle.
 
-A :class:`TrafficRecord` is one vehicle as a weigh-in-motion (WIM) station reports it, in SI
-units, whatever the file format it came from (see :mod:`vbi_twin.io.traffic` for the readers).
+A :class:`TrafficRecord` (defined with its physical limits in :mod:`vbi_twin.core.records`) is
+one vehicle as a weigh-in-motion (WIM) station reports it, in SI units, whatever the file
+format it came from (see :mod:`vbi_twin.io.traffic` for the readers).
 :func:`record_to_vehicle` makes a :class:`~vbi_twin.core.config.VehicleConfig` with
 ``preset='custom'`` from it by the rule below, so that every weighed vehicle crosses the twin
 with its own axles, loads and speed.
@@ -54,140 +55,18 @@ from typing import Callable, Dict, Iterable, Iterator, Mapping, Optional, Tuple
 
 from vbi_twin.core.config import AxleConfig, VehicleConfig
 from vbi_twin.core.errors import ConfigError
+from vbi_twin.core.records import (check_record, FT_M, KMH_MS, LBF_N, LIMITS, MPH_MS,
+                                   TrafficRecord)
 from vbi_twin.core.vehicles import HL93_AXLES
 
 _LOG = logging.getLogger(__name__)
 
-#: Newtons per pound-force (exact by the definition of the pound and g_n = 9.80665 m/s^2).
-LBF_N = 4.4482216152605
-#: Metres per foot (exact).
-FT_M = 0.3048
-#: Metres per second per mile per hour (exact).
-MPH_MS = 0.44704
-#: Metres per second per kilometre per hour.
-KMH_MS = 1.0 / 3.6
+__all__ = ['axle_roles', 'check_record', 'CLASS_PRESETS', 'ClassPreset', 'FT_M', 'GROUP_SPACING',
+           'HL93_ROLES', 'KMH_MS', 'LBF_N', 'LIMITS', 'MPH_MS', 'record_to_vehicle',
+           'RoleParams', 'TrafficRecord', 'vehicles_from_records']
 
 #: Largest spacing (m) between consecutive axles of one group (96 in).
 GROUP_SPACING = 96 * 0.0254
-
-#: Plausibility limits of a record; values outside are impossible and the record is rejected.
-LIMITS = {
-    'speed': (1.0 * KMH_MS, 200.0 * KMH_MS),   # m/s
-    'axle_load': (1.0, 400e3),                 # N per axle (> 0, below 400 kN)
-    'axle_spacing': (0.3, 30.0),               # m between consecutive axles
-    'wheelbase': (0.0, 100.0),                 # m front to rear axle
-    'n_axles': (1, 20),
-    'time': (0.0, 1e7),                        # s from the start of the feed
-    'vehicle_class': (1, 13),                  # FHWA classes
-}
-
-
-@dataclass(frozen=True)
-class TrafficRecord:
-    """
-    One vehicle reported by a weigh-in-motion station, in SI units.
-
-    Attributes
-    ----------
-    time_s : float
-        Time (s) from the start of the feed at which the vehicle starts its approach.
-    lane : int
-        Lane number (1 = first lane).
-    speed : float
-        Speed (m/s), constant over the corridor.
-    direction : int
-        +1 drives toward +x (enters over slab 1), -1 toward -x.
-    axle_spacings : tuple of float
-        Distances (m) between consecutive axles, front to rear (``n_axles - 1`` values).
-    axle_loads : tuple of float
-        Static axle loads (N), front to rear.
-    vehicle_class : int
-        FHWA vehicle class 1-13.
-    line : int
-        Line number of the record in its source (1-based; 0 if not from a file).
-    name : str
-        Label of the vehicle in outputs (the readers make it unique per feed).
-
-    """
-
-    time_s: float
-    lane: int
-    speed: float
-    direction: int
-    axle_spacings: Tuple[float, ...]
-    axle_loads: Tuple[float, ...]
-    vehicle_class: int
-    line: int = 0
-    name: str = ''
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, 'axle_spacings', tuple(float(s) for s in self.axle_spacings))
-        object.__setattr__(self, 'axle_loads', tuple(float(w) for w in self.axle_loads))
-        if not self.name:
-            object.__setattr__(self, 'name', f'c{self.vehicle_class}_L{self.line}')
-
-    @property
-    def n_axles(self) -> int:
-        """Number of axles."""
-        return len(self.axle_loads)
-
-    @property
-    def gross(self) -> float:
-        """Gross vehicle weight (N)."""
-        return float(sum(self.axle_loads))
-
-    @property
-    def wheelbase(self) -> float:
-        """Front-to-rear axle distance (m)."""
-        return float(sum(self.axle_spacings))
-
-
-def check_record(rec: TrafficRecord) -> Optional[Tuple[str, str]]:
-    """
-    Check a record for impossible values.
-
-    Parameters
-    ----------
-    rec : TrafficRecord
-        The record.
-
-    Returns
-    -------
-    (reason, detail) or None
-        ``reason`` is ``'axles'`` (axle counts inconsistent) or ``'range'`` (a value outside
-        :data:`LIMITS`); None when the record is plausible.  Time order is checked by the
-        readers, not here.
-
-    """
-    def bad(name: str, value: float) -> bool:
-        lo, hi = LIMITS[name]
-        return not (math.isfinite(value) and lo <= value <= hi)
-
-    n = rec.n_axles
-    lo, hi = LIMITS['n_axles']
-    if not lo <= n <= hi:
-        return 'range', f'{n} axles (allowed {lo}..{hi})'
-    if len(rec.axle_spacings) != n - 1:
-        return 'axles', f'{n} axle loads but {len(rec.axle_spacings)} spacings'
-    if bad('time', rec.time_s):
-        return 'range', f'time {rec.time_s!r} s'
-    if bad('speed', rec.speed):
-        return 'range', f'speed {rec.speed!r} m/s ({rec.speed / KMH_MS:.4g} km/h)'
-    if rec.direction not in (1, -1):
-        return 'range', f'direction {rec.direction!r}'
-    if isinstance(rec.lane, bool) or not isinstance(rec.lane, int) or rec.lane < 1:
-        return 'range', f'lane {rec.lane!r}'
-    if bad('vehicle_class', rec.vehicle_class) or rec.vehicle_class != int(rec.vehicle_class):
-        return 'range', f'vehicle class {rec.vehicle_class!r}'
-    for i, w in enumerate(rec.axle_loads):
-        if bad('axle_load', w):
-            return 'range', f'axle {i + 1} load {w!r} N'
-    for i, s in enumerate(rec.axle_spacings):
-        if bad('axle_spacing', s):
-            return 'range', f'spacing {i + 1}-{i + 2} = {s!r} m'
-    if bad('wheelbase', rec.wheelbase):
-        return 'range', f'wheelbase {rec.wheelbase!r} m'
-    return None
 
 
 @dataclass(frozen=True)
