@@ -7,17 +7,21 @@ from setuptools import setup
 
 PACKAGE_NAME = 'vbi_twin'
 
-# ROS 2 Jazzy from PyPI. Always the ros-jazzy-* names: the plain ros-* names resolve to a newer
-# release. rmw-fastrtps-cpp is needed for rclpy to load its middleware.
+# ROS 2 Jazzy from PyPI, one wheel per ROS package the nodes import. Always the ros-jazzy-* names:
+# the plain ros-* names resolve to a newer release. rmw-fastrtps-cpp is needed for rclpy to load
+# its middleware. The launch file (launch/vbi_twin.launch.py, `ros2 launch`) also needs launch and
+# launch_ros, which have no wheels: they come with a ROS install (package.xml); `vbi-twin launch`
+# does not use them.
 ROS_WHEELS = [
     'ros-jazzy-rclpy',
     'ros-jazzy-rmw-fastrtps-cpp',
+    'ros-jazzy-builtin-interfaces',
+    'ros-jazzy-rcl-interfaces',
     'ros-jazzy-std-msgs',
     'ros-jazzy-sensor-msgs',
     'ros-jazzy-geometry-msgs',
     'ros-jazzy-rosgraph-msgs',
     'ros-jazzy-diagnostic-msgs',
-    'ros-jazzy-visualization-msgs',
 ]
 
 setup(
@@ -42,13 +46,15 @@ setup(
         'numba>=0.60',
         'tqdm>=4.60',
     ],
+    # Pins: rerun-sdk to the minor the tests pass with (its recording API and .rrd format change
+    # between minors); mcap from 1.5 on (the writer calls Writer.flush(), new in 1.5);
+    # mcap-ros2-support to the tested minor (the MCAP writer uses its mcap_ros2._dynamic module).
     extras_require={
         'ros': ROS_WHEELS,
         'viz': [
             'rerun-sdk==0.41.*',
-            'mcap',
-            'mcap-ros2-support',
-            'rosbags',
+            'mcap>=1.5',
+            'mcap-ros2-support==0.6.*',
             'matplotlib',
         ],
         'study': [
@@ -59,9 +65,14 @@ setup(
         'bench': [
             'openseespy',
         ],
+        # rosbags: the independent MCAP/rosbag2 reader of the tests; visualization_msgs: a nested
+        # message type (Marker) that the MCAP writer's tests record (the twin publishes none).
         'test': [
             'pytest',
             'pytest-timeout',
+            'hypothesis',
+            'rosbags',
+            'ros-jazzy-visualization-msgs',
             'flake8',
             'pydocstyle',
         ],

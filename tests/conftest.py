@@ -35,3 +35,84 @@ def ros_domain_id():
             os.environ.pop('ROS_DOMAIN_ID', None)
         else:
             os.environ['ROS_DOMAIN_ID'] = previous
+
+
+# --------------------------------------------------------------------------- test tiers
+#
+# Every test is in exactly one tier (markers registered in setup.cfg):
+#   unit         no ROS processes and no long second interpreter: codecs, config, core, readers;
+#                `make test-fast` (pytest -m unit)
+#   integration  launches of the nodes, a live DDS graph in the test process, Dask, OpenSees, the
+#                rerun binary and the headless viewer, long runs in a second interpreter
+# A test is in the integration tier when its file is listed in INTEGRATION_FILES or its
+# ``file::function`` in INTEGRATION_TESTS (every parametrization of that function), or when it
+# carries ``@pytest.mark.integration`` itself; every other test is a unit test. `make test` runs
+# the unit tier, then the integration tier.
+
+#: Test files (names under tests/) whose every test is an integration test.
+INTEGRATION_FILES = frozenset({
+    'test_mcap_ros_record.py',      # rclpy.init: a live graph (publishers, the raw recorder)
+    'test_nodes_faults.py',         # vbi-twin launch (three node processes), killed nodes
+    'test_nodes_lockstep.py',       # vbi-twin launch, 1 and 2 trucks
+    'test_nodes_record.py',         # vbi-twin launch --record
+    'test_nodes_traffic.py',        # vbi-twin launch --traffic, a live traffic topic
+    'test_opensees_reference.py',   # OpenSeesPy
+    'test_replay_ros.py',           # vbi-twin replay onto a live graph
+    'test_rerun_screenshot.py',     # the native rerun viewer, headless (Vulkan software driver)
+    'test_study_dask.py',           # a Dask LocalCluster
+})
+
+#: Single integration tests (``file::function``) of files that are otherwise unit tests.
+INTEGRATION_TESTS = frozenset({
+    # vbi-twin launch processes (bad parameters refused by the started nodes)
+    'test_nodes_params.py::test_launch_refuses_bad_configuration',
+    'test_nodes_params.py::test_nodes_exit_2_on_a_bad_parameter',
+    # the rerun binary as a gRPC server, in a network namespace of its own
+    'test_rerun_sink.py::test_grpc_destinations',
+    # the kernels as pure Python in a second interpreter (minutes of stepping)
+    'test_simulation.py::test_pure_python_kernels_match_compiled',
+    # a process pool of two workers, each loading the kernels
+    'test_study.py::test_serial_and_process_pool_give_identical_csvs',
+})
+
+
+def tier_of(item) -> str:
+    """Return ``'unit'`` or ``'integration'``: the tier of one collected test."""
+    explicit = {m.name for m in item.iter_markers() if m.name in ('unit', 'integration')}
+    if len(explicit) == 2:
+        raise pytest.UsageError(f'{item.nodeid} is marked both unit and integration')
+    name = item.path.name
+    if name in INTEGRATION_FILES and explicit == {'unit'}:
+        raise pytest.UsageError(f'{item.nodeid} is marked unit in a file of INTEGRATION_FILES')
+    if explicit:
+        return explicit.pop()
+    function = getattr(item, 'originalname', None) or item.name
+    if name in INTEGRATION_FILES or f'{name}::{function}' in INTEGRATION_TESTS:
+        return 'integration'
+    return 'unit'
+
+
+def pytest_ignore_collect(collection_path, config):
+    """
+    Skip the files of INTEGRATION_FILES when only the unit tier runs (``-m unit``).
+
+    They hold no unit test, and importing them (rclpy, OpenSeesPy, Dask) costs seconds.
+    """
+    if config.getoption('markexpr', '').strip() == 'unit' \
+            and collection_path.name in INTEGRATION_FILES:
+        return True
+    return None
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_collection_modifyitems(config, items):
+    """
+    Mark every test with its tier; in a run of both tiers the unit tests come first.
+
+    Runs before the ``-m`` selection (``tryfirst``), which reads these markers.
+    """
+    tiers = {}
+    for item in items:
+        tiers[item.nodeid] = tier_of(item)
+        item.add_marker(tiers[item.nodeid])
+    items.sort(key=lambda item: tiers[item.nodeid] == 'integration')

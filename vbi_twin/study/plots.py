@@ -1,5 +1,9 @@
 """
-Figures of the studies in the paper's form (matplotlib, Agg backend, PNG).
+Figures of the studies in the paper's form (matplotlib, PNG).
+
+Every figure is a :class:`matplotlib.figure.Figure` of its own, written with ``savefig`` (the
+Agg renderer chosen by the ``.png`` suffix); pyplot and its process-wide backend are not used, so
+importing this module changes nothing for a caller that plots interactively.
 
 * 1+IM against the parameter, one line per speed, log x-axis for E_s and k_s (Figs 7, 9, 11),
   the AASHTO 1.33 line and the numbers the paper states; a second panel zooms on our curves.
@@ -13,22 +17,20 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, Dict, List, Optional, Sequence, Tuple
 
-import matplotlib
+from matplotlib import colormaps
+from matplotlib.figure import Figure
+import numpy as np
 
-matplotlib.use('Agg')
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from vbi_twin.core.study import (AASHTO_LIMIT, curves, PAPER_BAND, roughness_summary,  # noqa: E402
+from vbi_twin.core.study import (AASHTO_LIMIT, curves, PAPER_BAND, roughness_summary,
                                  variant_curve)
-from vbi_twin.study.runner import StudyRun  # noqa: E402
+from vbi_twin.study.runner import StudyRun
 
 DPI = 120
 _MARKERS = 'osD^v<>ph*'
 
 
 def _colors(n: int) -> List[Any]:
-    cmap = plt.get_cmap('viridis')
+    cmap = colormaps['viridis']
     return [cmap(0.9 * i / max(n - 1, 1)) for i in range(n)]
 
 
@@ -45,9 +47,8 @@ PAPER_POINTS: Dict[str, List[Tuple[float, Optional[float], float, str]]] = {
 }
 
 
-def _save(fig: Any, path: Path) -> Path:
+def _save(fig: Figure, path: Path) -> Path:
     fig.savefig(path, dpi=DPI)
-    plt.close(fig)
     return path
 
 
@@ -66,7 +67,8 @@ def plot_parameter(run: StudyRun, out_dir: Path, variant: Optional[str] = None,
     c = curves(run.rows, variant, y)
     speeds = sorted(c)
     cols = dict(zip(speeds, _colors(len(speeds))))
-    fig, axes = plt.subplots(1, 2, figsize=(12, 4.6))
+    fig = Figure(figsize=(12, 4.6))
+    axes = fig.subplots(1, 2)
     what = '1+IM (deflection)' if y == 'impact_factor' else '1+IM (moment)'
     for k, ax in enumerate(axes):
         for j, v in enumerate(speeds):
@@ -117,7 +119,8 @@ def plot_histories(run: StudyRun, out_dir: Path) -> Optional[Path]:
     if not hist:
         return None
     spec = run.plan.spec
-    fig, axes = plt.subplots(2, 1, figsize=(10, 6.5), sharex=True)
+    fig = Figure(figsize=(10, 6.5))
+    axes = fig.subplots(2, 1, sharex=True)
     cols = _colors(len(hist))
     for (case, h), col in zip(hist, cols):
         if spec.key == 'soil.modulus':
@@ -150,8 +153,8 @@ def plot_mappings(run: StudyRun, out_dir: Path) -> Optional[Path]:
     n = len(variants)
     ncol = 3 if n > 4 else 2
     nrow = int(np.ceil(n / ncol))
-    fig, axes = plt.subplots(nrow, ncol, figsize=(4.4 * ncol, 3.4 * nrow), sharex=True,
-                             sharey=True, squeeze=False)
+    fig = Figure(figsize=(4.4 * ncol, 3.4 * nrow))
+    axes = fig.subplots(nrow, ncol, sharex=True, sharey=True, squeeze=False)
     allc = {v: curves(run.rows, v) for v in variants}
     ys = np.concatenate([yy for c in allc.values() for _, yy in c.values()])
     for ax, var in zip(axes.flat, variants):
@@ -181,7 +184,8 @@ def plot_mappings(run: StudyRun, out_dir: Path) -> Optional[Path]:
 def plot_speed(run: StudyRun, out_dir: Path, reference: Sequence[Tuple[float, float, str]] = ()
                ) -> Path:
     """1+IM against speed for each variant (deflection solid, moment dashed) with AASHTO."""
-    fig, ax = plt.subplots(figsize=(10, 5))
+    fig = Figure(figsize=(10, 5))
+    ax = fig.subplots()
     variants = [v.name for v in run.plan.variants]
     for var, col in zip(variants, ['tab:blue', 'tab:green', 'tab:orange', 'tab:purple']):
         xs, ys = variant_curve(run.rows, var)
@@ -205,7 +209,8 @@ def plot_roughness(run: StudyRun, out_dir: Path) -> Path:
     """Mean and 95th percentile of 1+IM against speed per ISO 8608 class."""
     summ = roughness_summary(run.rows)
     variants = [v.name for v in run.plan.variants]
-    fig, ax = plt.subplots(figsize=(10, 5))
+    fig = Figure(figsize=(10, 5))
+    ax = fig.subplots()
     cols = ['k'] + _colors(len(variants) - 1)
     for var, col in zip(variants, cols):
         pts = sorted((s['speed_kmh'], s['mean'], s['p95']) for s in summ if s['variant'] == var)
@@ -236,7 +241,8 @@ def plot_diagnostics(run: StudyRun, out_dir: Path,
     variants = [v.name for v in run.plan.variants]
     speeds = sorted({r['speed_kmh'] for r in run.rows})
     val = {(r['variant'], r['speed_kmh']): r['impact_factor'] for r in run.rows}
-    fig, ax = plt.subplots(figsize=(10, 0.55 * len(variants) + 1.8))
+    fig = Figure(figsize=(10, 0.55 * len(variants) + 1.8))
+    ax = fig.subplots()
     h = 0.8 / len(speeds)
     cols = _colors(len(speeds))
     yk = np.arange(len(variants))
