@@ -21,14 +21,14 @@ export AMENT_PREFIX_PATH := $(VENV_ABS)$(if $(AMENT_PREFIX_PATH),:$(AMENT_PREFIX
 export NUMBA_CACHE_DIR := $(VENV_ABS)/numba_cache
 export PIP_DISABLE_PIP_VERSION_CHECK := 1
 
-.PHONY: all venv js sysdeps run test bench lint clean
+.PHONY: all venv js sysdeps run test test-fast bench lint clean
 
 all: test
 
 venv: $(STAMP)
 
 # Re-run only when the packaging files change. setuptools' editable install skips data_files, so
-# the ament index marker, package.xml and config/ (launch/ once it exists) are linked into
+# the ament index marker, package.xml, config/ and launch/ are linked into
 # .venv/share by hand, as `colcon build --symlink-install` would: `ros2`-style lookups through
 # ament_index_python.get_package_share_directory('vbi_twin') then work from the venv.
 $(STAMP): setup.py setup.cfg package.xml
@@ -48,8 +48,24 @@ $(STAMP): setup.py setup.cfg package.xml
 run: venv
 	$(VENV)/bin/vbi-twin launch --config $(CONFIG)
 
+# Two tiers (markers assigned in tests/conftest.py; every test is in exactly one): the unit tier
+# first, for fast feedback, then the integration tier (node launches, a live DDS graph, Dask,
+# OpenSees, the rerun viewer). Both run even if the first fails. pytest exits 5 when a tier
+# selects no test: not a failure of that tier, but a run in which neither tier ran a test fails.
 test: venv js sysdeps
-	$(VPY) -m pytest -q tests
+	@unit=0; integration=0; \
+	$(VPY) -m pytest -q -m unit tests || unit=$$?; \
+	$(VPY) -m pytest -q -m integration tests || integration=$$?; \
+	echo "make test: unit tier exit $$unit, integration tier exit $$integration"; \
+	case "$$unit,$$integration" in \
+		0,0|0,5|5,0) exit 0;; \
+		5,5) echo 'make test: no test ran'; exit 1;; \
+		*) exit 1;; \
+	esac
+
+# The unit tier alone: no ROS processes, no Dask, OpenSees or viewer.
+test-fast: venv js
+	$(VPY) -m pytest -q -m unit tests
 
 # Debian packages some tests need: libblas3 (OpenSeesPy imports it; the benchmark's reference
 # solver) and the Vulkan software driver for the headless rerun-viewer screenshot. Installed

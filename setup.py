@@ -52,7 +52,7 @@ setup(
     extras_require={
         'ros': ROS_WHEELS,
         'viz': [
-            'rerun-sdk==0.41.*',
+            'rerun-sdk==0.46.*',
             'mcap>=1.5',
             'mcap-ros2-support==0.6.*',
             'matplotlib',
