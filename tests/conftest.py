@@ -60,6 +60,7 @@ INTEGRATION_FILES = frozenset({
     'test_replay_ros.py',           # vbi-twin replay onto a live graph
     'test_rerun_screenshot.py',     # the native rerun viewer, headless (Vulkan software driver)
     'test_study_dask.py',           # a Dask LocalCluster
+    'test_style.py',                # flake8 and pydocstyle over every source file
 })
 
 #: Single integration tests (``file::function``) of files that are otherwise unit tests.
