@@ -23,7 +23,7 @@
   <!-- launch/vbi_twin.launch.py (ros2 launch) -->
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
-  <!-- Python packages with a rosdep key -->
+  <!-- Python packages with a rosdep key (mcap-ros2-support installs through pip) -->
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
@@ -33,8 +33,8 @@
   <exec_depend>mcap-ros2-support</exec_depend>
   <!--
     pip only, no rosdep key: install them with pip (setup.py's extras, `pip install -e .[viz,study]`):
-    rerun-sdk (viz, pinned to one minor), mcap >= 1.5 (viz), dask[distributed] and threadpoolctl
-    (study), openseespy (bench).
+    rerun-sdk (viz, pinned to one minor), mcap >= 1.5, zstandard and lz4 (viz), dask[distributed]
+    and threadpoolctl (study), openseespy (bench).
   -->
 
   <test_depend>ament_flake8</test_depend>

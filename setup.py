@@ -55,6 +55,8 @@ setup(
             'rerun-sdk==0.46.*',
             'mcap>=1.5',
             'mcap-ros2-support==0.6.*',
+            'zstandard',        # the MCAP scanner (damaged files) decompresses chunks itself
+            'lz4',
             'matplotlib',
         ],
         'study': [
