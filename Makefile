@@ -50,8 +50,9 @@ run: venv
 
 # Two tiers (markers assigned in tests/conftest.py; every test is in exactly one): the unit tier
 # first, for fast feedback, then the integration tier (node launches, a live DDS graph, Dask,
-# OpenSees, the rerun viewer). Both run even if the first fails. pytest exits 5 when a tier
-# selects no test: not a failure of that tier, but a run in which neither tier ran a test fails.
+# OpenSees, the rerun viewer, the linters). Both run even if the first fails. pytest exits 5
+# when a tier selects no test: not a failure of that tier, but a run in which neither tier ran
+# a test fails.
 test: venv js sysdeps
 	@unit=0; integration=0; \
 	$(VPY) -m pytest -q -m unit tests || unit=$$?; \

@@ -43,7 +43,8 @@ def ros_domain_id():
 #   unit         no ROS processes and no long second interpreter: codecs, config, core, readers;
 #                `make test-fast` (pytest -m unit)
 #   integration  launches of the nodes, a live DDS graph in the test process, Dask, OpenSees, the
-#                rerun binary and the headless viewer, long runs in a second interpreter
+#                rerun binary and the headless viewer, the linters, long runs in a second
+#                interpreter
 # A test is in the integration tier when its file is listed in INTEGRATION_FILES or its
 # ``file::function`` in INTEGRATION_TESTS (every parametrization of that function), or when it
 # carries ``@pytest.mark.integration`` itself; every other test is a unit test. `make test` runs
