@@ -3,7 +3,9 @@ The ``vbi-twin`` command: a thin shell over the core and the nodes.
 
 Subcommands register themselves from their modules (``register(subparsers)`` sets ``func``), so
 that each shell (core runs, studies, ROS launch, record/replay) stays in its own module.
-Exit codes: 0 success, 1 a failed check or run, 2 bad input (config, arguments, files).
+Exit codes: 0 success, 1 a failed check or run, 2 bad input (config, arguments, files), 130
+interrupted, 141 (128 + SIGPIPE, as for any Unix tool) when the program reading the output
+went away, e.g. ``vbi-twin config | head -n 1``: the command then ends quietly.
 """
 
 from __future__ import annotations
@@ -11,6 +13,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import logging
+import os
 import sys
 from typing import List, Optional
 
@@ -57,7 +60,9 @@ def main(argv: Optional[List[str]] = None) -> int:
     level = logging.WARNING - 10 * min(args.verbose, 2)
     logging.basicConfig(level=level, format='%(levelname)s %(name)s: %(message)s')
     try:
-        return int(args.func(args) or 0)
+        code = int(args.func(args) or 0)
+        sys.stdout.flush()              # a closed pipe shows here, not at the exit's flush
+        return code
     except ConfigError as exc:
         sys.stderr.write(f'vbi-twin: configuration error: {exc}\n')
         return 2
@@ -67,6 +72,23 @@ def main(argv: Optional[List[str]] = None) -> int:
     except KeyboardInterrupt:
         sys.stderr.write('vbi-twin: interrupted\n')
         return 130
+    except BrokenPipeError:
+        _quiet_stdout()
+        return EXIT_BROKEN_PIPE
+
+
+#: Exit code when the reader of the output went away (128 + SIGPIPE).
+EXIT_BROKEN_PIPE = 141
+
+
+def _quiet_stdout() -> None:
+    """Point stdout at the null device, so that the flush at exit does not fail again."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError):      # stdout without a file descriptor (redirected in tests)
+        pass
 
 
 if __name__ == '__main__':

@@ -3,14 +3,19 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 import time
+from typing import Optional
 
 import numpy as np
 
-from vbi_twin.commands.common import add_config_args, config_from_args, config_json, print_json
+from vbi_twin.commands.common import (add_config_args, config_from_args, config_json,
+                                      output_dir, print_json)
+from vbi_twin.core import kernels
+from vbi_twin.core.config import VbiConfig
 from vbi_twin.core.model import build_model
-from vbi_twin.core.simulate import simulate
+from vbi_twin.core.simulate import require_result, simulate
 from vbi_twin.io.config import dump_yaml
 from vbi_twin.io.describe import describe
 from vbi_twin.io.histories import write_histories
@@ -62,17 +67,62 @@ def cmd_config(args: argparse.Namespace) -> int:
     return 0
 
 
+def _compile_misses() -> int:
+    """Kernel signatures numba had to compile (not found in its cache) in this process."""
+    total = 0
+    for obj in vars(kernels).values():
+        stats = getattr(obj, 'stats', None)
+        misses = getattr(stats, 'cache_misses', None)
+        if misses is not None:
+            total += sum(misses.values())
+    return total
+
+
+def warm_up(cfg: VbiConfig) -> Optional[float]:
+    """
+    Run the compiled kernels of ``cfg``'s coupling on a two-step run.
+
+    A timed run that follows then measures the stepping alone.
+
+    Returns
+    -------
+    float or None
+        Seconds spent when numba compiled kernels (the first run after an install or a change
+        of the kernels), None when its on-disk cache had them all.
+
+    """
+    short = dataclasses.replace(cfg, solver=dataclasses.replace(
+        cfg.solver, duration=2.0 * cfg.solver.dt))
+    before = _compile_misses()
+    t0 = time.perf_counter()
+    simulate(short)
+    wall = time.perf_counter() - t0
+    return wall if _compile_misses() > before else None
+
+
+def _compile_note(seconds: Optional[float]) -> str:
+    if seconds is None:
+        return ''
+    return (f'compiled the numba kernels in {seconds:.1f} s (once after an install; '
+            'not part of the run time below)')
+
+
 def cmd_crossing(args: argparse.Namespace) -> int:
     """Run one crossing and print the summary."""
     cfg = config_from_args(args)
-    res = simulate(cfg)
+    if args.out:
+        output_dir('--out', args.out)
+    m = build_model(cfg)
+    note = _compile_note(warm_up(cfg))
+    res = require_result(simulate(cfg, m))
     summary = res.summary()
     if args.out:
         write_histories(res, args.out)
     if args.json:
+        if note:
+            sys.stderr.write(f'vbi-twin: {note}\n')
         print_json({**summary, 'config': config_json(cfg)})
         return 0
-    m = build_model(cfg)
     lines = [
         f'vehicles: {", ".join(v.name + " " + v.preset for v in cfg.vehicles)} at '
         f'{", ".join(f"{v.speed * 3.6:.1f}" for v in cfg.vehicles)} km/h; '
@@ -94,6 +144,8 @@ def cmd_crossing(args: argparse.Namespace) -> int:
     ]
     if args.out:
         lines.append(f'histories written to {args.out}')
+    if note:
+        lines.insert(0, note)
     sys.stdout.write('\n'.join(lines) + '\n')
     return 0
 
@@ -140,7 +192,10 @@ def cmd_validate(args: argparse.Namespace) -> int:
 def cmd_bench(args: argparse.Namespace) -> int:
     """Time the crossing (compiled kernels warmed up first)."""
     cfg = config_from_args(args)
-    simulate(cfg)
+    note = _compile_note(warm_up(cfg))
+    if note:
+        sys.stdout.write(note + '\n')
+    require_result(simulate(cfg))
     walls = []
     for _ in range(max(args.repeat, 1)):
         t0 = time.perf_counter()

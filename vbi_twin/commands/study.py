@@ -10,11 +10,10 @@ from __future__ import annotations
 
 import argparse
 import json
-from pathlib import Path
 import sys
 from typing import List
 
-from vbi_twin.commands.common import add_config_args, config_from_args
+from vbi_twin.commands.common import add_config_args, config_from_args, output_dir
 from vbi_twin.core.errors import ConfigError
 from vbi_twin.core.study import (DEFAULT_CLASSES, DEFAULT_DEPTHS, DEFAULT_ROUGH_PATCH,
                                  DEFAULT_RUN_IN, DEFAULT_SEEDS, parse_speeds, parse_values,
@@ -81,6 +80,35 @@ def _depths(text: str) -> tuple:
     return vals
 
 
+#: Address schemes of Dask's communication layer.
+SCHEDULER_SCHEMES = ('tcp', 'tls', 'inproc', 'ucx', 'ws', 'wss')
+
+
+def check_scheduler(address: str) -> None:
+    """
+    Check the form of a Dask scheduler address, ``SCHEME://HOST:PORT``.
+
+    ``inproc://`` addresses have no port.
+
+    Raises
+    ------
+    ConfigError
+        Naming ``--scheduler`` and what is allowed.
+
+    """
+    allowed = ('a Dask scheduler address SCHEME://HOST:PORT with SCHEME one of '
+               + ', '.join(SCHEDULER_SCHEMES) + ' and PORT in [1, 65535], e.g. '
+               'tcp://127.0.0.1:8786')
+    scheme, sep, rest = address.strip().partition('://')
+    if not sep or scheme not in SCHEDULER_SCHEMES or not rest:
+        raise ConfigError('--scheduler', address, allowed)
+    if scheme == 'inproc':
+        return
+    host, colon, port = rest.rpartition(':')
+    if not colon or not host or not port.isdigit() or not 1 <= int(port) <= 65535:
+        raise ConfigError('--scheduler', address, allowed)
+
+
 def cmd_study(args: argparse.Namespace) -> int:
     """Plan, run, write, plot and report; return the exit code."""
     from vbi_twin.study import report, runner
@@ -92,8 +120,8 @@ def cmd_study(args: argparse.Namespace) -> int:
         raise ConfigError('--values', args.values, 'a single study (the grids differ)')
     if args.jobs is not None and args.jobs < 1:
         raise ConfigError('--jobs', args.jobs, 'an integer >= 1')
-    if args.scheduler is not None and not args.scheduler.strip():
-        raise ConfigError('--scheduler', args.scheduler, 'an address like tcp://127.0.0.1:8786')
+    if args.scheduler is not None:
+        check_scheduler(args.scheduler)
     speeds = parse_speeds(args.speeds)
     classes = tuple(c.strip().upper() for c in args.classes.split(',') if c.strip())
     if not classes:
@@ -106,6 +134,7 @@ def cmd_study(args: argparse.Namespace) -> int:
                                 classes=classes, history_speed_kmh=args.history_speed,
                                 mappings=not args.no_mappings, rough_patch=args.rough_patch,
                                 run_in=args.run_in))
+    out = output_dir('--out', args.out)
     jobs = args.jobs if args.jobs is not None else runner.default_jobs()
     n = sum(len(p.cases) for p in plans)
     bar = None
@@ -121,8 +150,6 @@ def cmd_study(args: argparse.Namespace) -> int:
     finally:
         if bar is not None:
             bar.close()
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     written = []
     figures = {}
     for run in runs:

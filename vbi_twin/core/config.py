@@ -13,46 +13,10 @@ Variants are made with :func:`dataclasses.replace` or :func:`with_overrides`.
 from __future__ import annotations
 
 from dataclasses import dataclass, field, fields, replace
-import math
 from typing import Any, Optional, Tuple
 
 from vbi_twin.core.errors import ConfigError
-
-
-def _check_range(key: str, value: Any, lo: Optional[float] = None, hi: Optional[float] = None,
-                 lo_open: bool = False, hi_open: bool = False) -> None:
-    """Raise :class:`ConfigError` unless ``value`` is a finite number inside the range."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ConfigError(key, value, 'a number')
-    if not math.isfinite(value):
-        raise ConfigError(key, value, 'a finite number')
-    bad = False
-    if lo is not None:
-        bad |= value <= lo if lo_open else value < lo
-    if hi is not None:
-        bad |= value >= hi if hi_open else value > hi
-    if bad:
-        left = '(' if lo_open else '['
-        right = ')' if hi_open else ']'
-        lo_s = '-inf' if lo is None else f'{lo:g}'
-        hi_s = 'inf' if hi is None else f'{hi:g}'
-        raise ConfigError(key, value, f'a number in {left}{lo_s}, {hi_s}{right}')
-
-
-def _positive(key: str, value: Any) -> None:
-    _check_range(key, value, 0.0, None, lo_open=True)
-
-
-def _check_int(key: str, value: Any, lo: int, hi: Optional[int] = None) -> None:
-    if isinstance(value, bool) or not isinstance(value, int):
-        raise ConfigError(key, value, 'an integer')
-    if value < lo or (hi is not None and value > hi):
-        raise ConfigError(key, value, f'an integer in [{lo}, {hi if hi is not None else "inf"}]')
-
-
-def _check_choice(key: str, value: Any, choices: Tuple[str, ...]) -> None:
-    if value not in choices:
-        raise ConfigError(key, value, 'one of ' + ', '.join(repr(c) for c in choices))
+from vbi_twin.core.parameters import check
 
 
 @dataclass(frozen=True)
@@ -85,12 +49,12 @@ class DeckConfig:
     n_elements: int = 40
 
     def __post_init__(self) -> None:
-        _check_range('deck.span', self.span, 1.0, 1000.0)
-        _positive('deck.area', self.area)
-        _positive('deck.inertia', self.inertia)
-        _positive('deck.modulus', self.modulus)
-        _positive('deck.density', self.density)
-        _check_int('deck.n_elements', self.n_elements, 2, 2000)
+        check('deck.span', self.span)
+        check('deck.area', self.area)
+        check('deck.inertia', self.inertia)
+        check('deck.modulus', self.modulus)
+        check('deck.density', self.density)
+        check('deck.n_elements', self.n_elements)
         if self.n_elements % 2:
             raise ConfigError('deck.n_elements', self.n_elements,
                               'an even integer (a node must sit at midspan)')
@@ -140,15 +104,15 @@ class SlabConfig:
     shear_coefficient: float = 5.0 / 6.0
 
     def __post_init__(self) -> None:
-        _check_range('slab.length', self.length, 0.0, 100.0)
-        _positive('slab.thickness', self.thickness)
-        _positive('slab.width', self.width)
-        _positive('slab.modulus', self.modulus)
-        _positive('slab.density', self.density)
-        _check_range('slab.poisson', self.poisson, -1.0, 0.5, lo_open=True, hi_open=True)
-        _check_int('slab.n_elements', self.n_elements, 1, 2000)
-        _check_choice('slab.theory', self.theory, ('euler', 'timoshenko'))
-        _check_range('slab.shear_coefficient', self.shear_coefficient, 0.0, 2.0, lo_open=True)
+        check('slab.length', self.length)
+        check('slab.thickness', self.thickness)
+        check('slab.width', self.width)
+        check('slab.modulus', self.modulus)
+        check('slab.density', self.density)
+        check('slab.poisson', self.poisson)
+        check('slab.n_elements', self.n_elements)
+        check('slab.theory', self.theory)
+        check('slab.shear_coefficient', self.shear_coefficient)
 
     @property
     def area(self) -> float:
@@ -204,19 +168,16 @@ class SoilConfig:
     mass: Optional[float] = None
 
     def __post_init__(self) -> None:
-        _positive('soil.modulus', self.modulus)
-        _check_range('soil.poisson', self.poisson, 0.0, 0.5, hi_open=True)
-        _check_range('soil.density', self.density, 0.0, 1e5)
-        _positive('soil.depth', self.depth)
-        _check_choice('soil.mapping', self.mapping, ('vesic', 'vlasov', 'direct'))
-        if self.shear_stiffness is not None:
-            _check_range('soil.shear_stiffness', self.shear_stiffness, 0.0, 1e15)
+        check('soil.modulus', self.modulus)
+        check('soil.poisson', self.poisson)
+        check('soil.density', self.density)
+        check('soil.depth', self.depth)
+        check('soil.mapping', self.mapping)
+        check('soil.shear_stiffness', self.shear_stiffness)
         if self.mapping == 'direct' and self.winkler is None:
             raise ConfigError('soil.winkler', None, "a number >= 0 when soil.mapping = 'direct'")
-        if self.winkler is not None:
-            _check_range('soil.winkler', self.winkler, 0.0, 1e15)
-        if self.mass is not None:
-            _check_range('soil.mass', self.mass, 0.0, 1e9)
+        check('soil.winkler', self.winkler)
+        check('soil.mass', self.mass)
 
 
 @dataclass(frozen=True)
@@ -249,16 +210,15 @@ class AxleConfig:
     interaction: bool = True
 
     def __post_init__(self) -> None:
-        _check_range('axle.offset', self.offset, 0.0, 100.0)
-        _check_range('axle.body_mass', self.body_mass, 0.0, 1e6)
-        _check_range('axle.wheel_mass', self.wheel_mass, 0.0, 1e6)
+        check('axle.offset', self.offset)
+        check('axle.body_mass', self.body_mass)
+        check('axle.wheel_mass', self.wheel_mass)
         if self.body_mass + self.wheel_mass <= 0.0:
             raise ConfigError('axle.body_mass', self.body_mass,
                               'a positive mass (body + wheel must carry a load)')
-        _check_range('axle.stiffness', self.stiffness, 0.0, 1e12, lo_open=True)
-        _check_range('axle.damping', self.damping, 0.0, 1e9)
-        if not isinstance(self.interaction, bool):
-            raise ConfigError('axle.interaction', self.interaction, 'true or false')
+        check('axle.stiffness', self.stiffness)
+        check('axle.damping', self.damping)
+        check('axle.interaction', self.interaction)
 
     @property
     def mass(self) -> float:
@@ -300,13 +260,15 @@ class VehicleConfig:
     name: str = 'truck'
 
     def __post_init__(self) -> None:
-        _check_choice('vehicle.preset', self.preset,
-                      ('hl93', 'sprung_mass', 'moving_force', 'custom'))
-        _check_range('vehicle.speed', self.speed, 0.0, 100.0, lo_open=True)
-        _check_range('vehicle.entry_time', self.entry_time, 0.0, 1e7)
-        if self.direction not in (1, -1):
+        check('vehicle.preset', self.preset)
+        check('vehicle.speed', self.speed)
+        check('vehicle.entry_time', self.entry_time)
+        if isinstance(self.direction, bool) or self.direction not in (1, -1):
             raise ConfigError('vehicle.direction', self.direction, '+1 or -1')
-        _check_range('vehicle.start_gap', self.start_gap, 0.0, 1e4)
+        check('vehicle.start_gap', self.start_gap)
+        if not isinstance(self.axles, (tuple, list)) \
+                or not all(isinstance(a, AxleConfig) for a in self.axles):
+            raise ConfigError('vehicle.axles', self.axles, 'a list of axles')
         if self.preset != 'hl93' and not self.axles:
             raise ConfigError('vehicle.axles', self.axles,
                               f'at least one axle for preset {self.preset!r}')
@@ -349,13 +311,13 @@ class ProfileConfig:
     n_harmonics: int = 400
 
     def __post_init__(self) -> None:
-        _check_choice('profile.kind', self.kind, ('flat', 'step', 'ramp', 'bump', 'iso8608'))
-        _check_range('profile.position', self.position, -1e4, 1e4)
-        _check_range('profile.height', self.height, -1.0, 1.0)
-        _check_range('profile.length', self.length, 0.0, 1e3, lo_open=True)
-        _check_choice('profile.iso_class', self.iso_class, tuple('ABCDEFGH'))
-        _check_int('profile.seed', self.seed, 0)
-        _check_int('profile.n_harmonics', self.n_harmonics, 1, 100000)
+        check('profile.kind', self.kind)
+        check('profile.position', self.position)
+        check('profile.height', self.height)
+        check('profile.length', self.length)
+        check('profile.iso_class', self.iso_class)
+        check('profile.seed', self.seed)
+        check('profile.n_harmonics', self.n_harmonics)
 
 
 @dataclass(frozen=True)
@@ -407,28 +369,23 @@ class SolverConfig:
     max_steps: int = 20_000_000
 
     def __post_init__(self) -> None:
-        _check_range('solver.dt', self.dt, 0.0, 1e-3, lo_open=True)
-        _check_range('solver.free_vibration', self.free_vibration, 0.0, 600.0)
-        _check_choice('solver.coupling', self.coupling, ('staggered', 'iterated', 'block'))
-        _check_int('solver.block_steps', self.block_steps, 1, 1000)
-        _check_range('solver.tolerance', self.tolerance, 0.0, 1e-2, lo_open=True)
-        _check_int('solver.max_iterations', self.max_iterations, 1, 10000)
-        object.__setattr__(self, 'damping_ratios', tuple(self.damping_ratios))
-        object.__setattr__(self, 'damping_modes', tuple(self.damping_modes))
-        if len(self.damping_ratios) != 2:
-            raise ConfigError('solver.damping_ratios', self.damping_ratios, 'two ratios')
-        for r in self.damping_ratios:
-            _check_range('solver.damping_ratios', r, 0.0, 0.5)
-        if len(self.damping_modes) != 2 or self.damping_modes[0] == self.damping_modes[1]:
+        check('solver.dt', self.dt)
+        check('solver.free_vibration', self.free_vibration)
+        check('solver.coupling', self.coupling)
+        check('solver.block_steps', self.block_steps)
+        check('solver.tolerance', self.tolerance)
+        check('solver.max_iterations', self.max_iterations)
+        check('solver.damping_ratios', self.damping_ratios)
+        check('solver.damping_modes', self.damping_modes)
+        if self.damping_modes[0] == self.damping_modes[1]:
             raise ConfigError('solver.damping_modes', self.damping_modes,
                               'two different mode numbers')
-        for m in self.damping_modes:
-            _check_int('solver.damping_modes', m, 1, 50)
-        _check_range('solver.patch_length', self.patch_length, 0.0, 2.0)
-        _check_range('solver.gravity', self.gravity, 0.0, 100.0)
-        if self.duration is not None:
-            _check_range('solver.duration', self.duration, 0.0, 1e6, lo_open=True)
-        _check_int('solver.max_steps', self.max_steps, 1)
+        object.__setattr__(self, 'damping_ratios', tuple(self.damping_ratios))
+        object.__setattr__(self, 'damping_modes', tuple(self.damping_modes))
+        check('solver.patch_length', self.patch_length)
+        check('solver.gravity', self.gravity)
+        check('solver.duration', self.duration)
+        check('solver.max_steps', self.max_steps)
 
 
 def _default_vehicles() -> Tuple[VehicleConfig, ...]:

@@ -23,3 +23,7 @@ class ConfigError(VbiError, ValueError):
 
 class DivergenceError(VbiError, RuntimeError):
     """The time integration produced a non-finite state."""
+
+
+class ResultError(VbiError, RuntimeError):
+    """A run finished but its result means nothing (no steps, or a non-finite 1+IM)."""

@@ -70,12 +70,67 @@ class StructuralModel:
         return any(s.name == name for s in self.asm.specs)
 
 
+def _finite_positive(key: str, what: str, value: float, zero: bool = False) -> None:
+    if not (math.isfinite(value) and (value >= 0.0 if zero else value > 0.0)):
+        raise ConfigError(key, value, f'a finite {"non-negative" if zero else "positive"} {what}'
+                          ' (check the inputs it is derived from)')
+
+
+def check_derived(asm: Assembly, modes: Dict[str, Modes]) -> None:
+    """
+    Check the derived quantities of the structures: finite and positive, else the inputs are not.
+
+    ``E A``, ``E I`` and ``rho A`` of every structure, the foundation constants of the slabs and
+    the natural frequencies.
+
+    Raises
+    ------
+    ConfigError
+        Naming the derived quantity (e.g. ``deck E I``) and its value.
+
+    """
+    for s in asm.specs:
+        section = 'deck' if s.name == 'deck' else 'slab'
+        _finite_positive(f'{section} E A ({s.name})', 'axial stiffness (N)', s.ea)
+        _finite_positive(f'{section} E I ({s.name})', 'bending stiffness (N m^2)', s.ei)
+        _finite_positive(f'{section} rho A ({s.name})', 'mass per length (kg/m)', s.rho_a)
+        fd = s.foundation
+        if fd is not None:
+            _finite_positive(f'soil Winkler k ({s.name})', 'foundation modulus (Pa)',
+                             fd.winkler, zero=True)
+            _finite_positive(f'soil shear k_s ({s.name})', 'shear-layer stiffness (N)',
+                             fd.shear, zero=True)
+            _finite_positive(f'soil mass m_f ({s.name})', 'foundation mass (kg/m)', fd.mass,
+                             zero=True)
+        f = modes[s.name].frequencies
+        if f.size == 0 or not np.all(np.isfinite(f)) or not f[0] > 0.0:
+            raise ConfigError(f'{section} natural frequencies ({s.name})',
+                              float(f[0]) if f.size else None,
+                              'finite positive frequencies (check the stiffness and the mass)')
+
+
+def _cholesky(band: np.ndarray, what: str) -> np.ndarray:
+    try:
+        return scipy.linalg.cholesky_banded(band, lower=False)
+    except (ValueError, np.linalg.LinAlgError) as exc:
+        raise ConfigError(what, 'not factorable', f'a finite positive definite matrix ({exc});'
+                          ' check the stiffness and mass inputs') from None
+
+
 @functools.lru_cache(maxsize=32)
 def structural_model(deck: DeckConfig, slab: SlabConfig, soil: SoilConfig,
                      solver: SolverConfig) -> StructuralModel:
     """Build (and cache) the structural model; runs that differ only in vehicles share it."""
     asm = corridor_assembly(deck, slab, soil)
-    modes = {s.name: structure_modes(asm, i, 6) for i, s in enumerate(asm.specs)}
+    for s in asm.specs:                      # before the eigenproblem, which needs them finite
+        _finite_positive(f'{s.name} E I', 'bending stiffness (N m^2)', s.ei)
+        _finite_positive(f'{s.name} rho A', 'mass per length (kg/m)', s.rho_a)
+    try:
+        modes = {s.name: structure_modes(asm, i, 6) for i, s in enumerate(asm.specs)}
+    except (ValueError, np.linalg.LinAlgError, scipy.linalg.LinAlgError) as exc:
+        raise ConfigError('structure', 'no natural frequencies',
+                          f'finite stiffness and mass matrices ({exc})') from None
+    check_derived(asm, modes)
     c_band = np.zeros_like(asm.k_band)
     rayleigh = {}
     zi, zj = solver.damping_ratios
@@ -94,8 +149,8 @@ def structural_model(deck: DeckConfig, slab: SlabConfig, soil: SoilConfig,
         c_band[:, lo:hi] = alpha * asm.m_band[:, lo:hi] + beta * asm.k_band[:, lo:hi]
     nm = newmark.constants(solver.dt)
     k_eff = asm.k_band + nm[0] * asm.m_band + nm[1] * c_band
-    fac = scipy.linalg.cholesky_banded(k_eff, lower=False)
-    kfac = scipy.linalg.cholesky_banded(asm.k_band, lower=False)
+    fac = _cholesky(k_eff, 'K + a0 M + a1 C (effective stiffness)')
+    kfac = _cholesky(asm.k_band, 'K (stiffness)')
     deck_modes = modes['deck'].frequencies
     for n in (0, 1):
         if n < len(deck_modes) and solver.dt > 1.0 / (STEPS_PER_PERIOD * deck_modes[n]):

@@ -12,7 +12,7 @@ import numpy as np
 
 from vbi_twin.core import kernels
 from vbi_twin.core.config import VbiConfig
-from vbi_twin.core.errors import DivergenceError
+from vbi_twin.core.errors import DivergenceError, ResultError
 from vbi_twin.core.impact import impact_factor, quasi_static
 from vbi_twin.core.model import build_model, Model
 
@@ -174,3 +174,32 @@ def simulate(cfg: VbiConfig, model: Optional[Model] = None) -> Result:
                n * sv.dt / wall if wall > 0 else math.inf)
     return Result(cfg, t, out_x, out_f, out_z, out_s, out_probe[:, 0].copy(), ws, out_mom, ms,
                   slabs[0].copy(), slabs[1].copy(), model.fleet.vehicle, iters, wall)
+
+
+def require_result(res: Result) -> Result:
+    """
+    Return ``res`` if it answers the question, else raise :class:`ResultError`.
+
+    A run without steps, or with a 1+IM that is not finite (nothing loaded the deck, or the
+    response is not a number), is no answer.
+
+    Raises
+    ------
+    ResultError
+        Saying which (one line).
+
+    """
+    steps = len(res.t) - 1
+    if steps < 1:
+        raise ResultError('the run has no time steps: nothing was simulated')
+    bad = [name for name, value in (('1+IM (deflection)', res.impact_factor),
+                                    ('1+IM (moment)', res.impact_factor_moment))
+           if not math.isfinite(value)]
+    if bad:
+        peak = float(np.max(np.abs(res.deck_mid_static)))
+        why = ('the quasi-static deck response is zero: no axle loaded the deck'
+               if peak == 0.0 or not math.isfinite(peak) else
+               'the response is not a finite number')
+        verb = 'are' if len(bad) > 1 else 'is'
+        raise ResultError(f'{" and ".join(bad)} {verb} not finite after {steps} steps ({why})')
+    return res

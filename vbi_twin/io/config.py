@@ -18,24 +18,46 @@ File layout (the node key may be ``/**`` or a fully qualified node name)::
 
 The flat form (``deck.span``, ``vehicles.truck.axles.body_mass``, ...) is what ROS parameters
 hold; :func:`to_params` and :func:`from_params` convert between the two.
+
+Files and ``--set`` values are read by :mod:`vbi_twin.io.params_yaml` (one number grammar,
+repeated keys refused, UTF-8 with or without a byte-order mark).
 """
 
 from __future__ import annotations
 
 from dataclasses import fields, is_dataclass
 from pathlib import Path
-from typing import Any, Dict, Iterable, Mapping, Optional, Sequence, Union
+from typing import Any, Dict, Iterable, List, Mapping, Optional, Sequence, Union
 
 import yaml
 
 from vbi_twin.core.config import (AxleConfig, DeckConfig, ProfileConfig, SlabConfig,
                                   SoilConfig, SolverConfig, VbiConfig, VehicleConfig)
 from vbi_twin.core.errors import ConfigError
+from vbi_twin.core.parameters import param_for
+from vbi_twin.io.params_yaml import DuplicateKeyError, load_yaml, read_yaml_file, to_number
 
 _SECTIONS = {'deck': DeckConfig, 'slab': SlabConfig, 'soil': SoilConfig,
              'profile': ProfileConfig, 'solver': SolverConfig}
 _AXLE_KEYS = tuple(f.name for f in fields(AxleConfig))
 PathArg = Optional[Union[str, Path, Sequence[Union[str, Path]]]]
+
+
+def _table_key(where: str, key: str) -> str:
+    """Flat table key of field ``key`` of the mapping at ``where``."""
+    if where.startswith('vehicles.') and '.axles' in where:
+        return f'vehicles.x.axles.{key}'
+    if where.startswith('vehicles.'):
+        return f'vehicles.x.{key}'
+    return f'{where}.{key}'
+
+
+def _numbers(value: Any) -> Any:
+    if isinstance(value, str):
+        return to_number(value)
+    if isinstance(value, (list, tuple)):
+        return tuple(to_number(v) if isinstance(v, str) else v for v in value)
+    return value
 
 
 def _build(cls: type, data: Mapping[str, Any], where: str) -> Any:
@@ -49,8 +71,9 @@ def _build(cls: type, data: Mapping[str, Any], where: str) -> Any:
                               'a known key; ' + where + ' has ' + ', '.join(sorted(names)))
         if isinstance(value, list):
             value = tuple(value)
-        elif isinstance(value, str) and isinstance(names[key].default, (int, float)):
-            value = _number(value)
+        param = param_for(_table_key(where, key))
+        if param is not None and param.numeric:
+            value = _numbers(value)      # a quoted number in a file is still a number
         kwargs[key] = value
     try:
         return cls(**kwargs)
@@ -61,16 +84,6 @@ def _build(cls: type, data: Mapping[str, Any], where: str) -> Any:
         raise
     except TypeError as exc:
         raise ConfigError(where, data, str(exc)) from None
-
-
-def _number(text: str) -> Any:
-    """YAML 1.1 reads ``3.3e10`` as a string; take such strings as numbers."""
-    for conv in (int, float):
-        try:
-            return conv(text)
-        except ValueError:
-            pass
-    return text
 
 
 def _axles(data: Any, where: str) -> tuple:
@@ -95,8 +108,11 @@ def _vehicles(data: Any) -> tuple:
     names = data.get('names')
     if isinstance(names, str):
         names = [names]
-    if not names or not isinstance(names, (list, tuple)):
+    if not names or not isinstance(names, (list, tuple)) \
+            or not all(isinstance(n, str) and n for n in names):
         raise ConfigError('vehicles.names', names, 'a non-empty list of vehicle names')
+    if len(set(names)) != len(names):
+        raise ConfigError('vehicles.names', names, 'each vehicle name once')
     out = []
     for name in names:  # entries not listed in names are a library of presets, unused
         if not isinstance(data.get(name), Mapping):
@@ -162,7 +178,11 @@ def _unwrap_params(doc: Any, path: str) -> Dict[str, Any]:
     for node, body in doc.items():
         if isinstance(body, Mapping) and 'ros__parameters' in body:
             found = True
-            _merge(merged, body['ros__parameters'] or {})
+            params = body['ros__parameters'] or {}
+            if not isinstance(params, Mapping):
+                raise ConfigError(f'{path}: {node}.ros__parameters', params,
+                                  'a mapping of parameters')
+            _merge(merged, params)
     if not found:
         raise ConfigError(path, list(doc)[:3], "a node key such as '/**' with 'ros__parameters'")
     return merged
@@ -176,27 +196,52 @@ def _merge(dst: Dict[str, Any], src: Mapping[str, Any]) -> None:
             dst[key] = dict(value) if isinstance(value, Mapping) else value
 
 
-def parse_value(text: str) -> Any:
-    """Parse a ``--set`` value with YAML rules (numbers, booleans, lists, strings)."""
+def parse_value(text: str, key: str = 'value') -> Any:
+    """
+    Parse a ``--set`` value with YAML rules and the number grammar (numbers, lists, texts).
+
+    Text that is not YAML stays text.
+
+    Raises
+    ------
+    ConfigError
+        For a mapping that repeats a key (named by ``key``).
+
+    """
     try:
-        return yaml.safe_load(text)
+        return load_yaml(text)
+    except DuplicateKeyError as exc:
+        raise ConfigError(key, text, f'each key once (duplicate key {exc.key!r})') from None
     except yaml.YAMLError:
         return text
 
 
+def _vehicle_names(data: Mapping[str, Any]) -> List[str]:
+    veh = data.get('vehicles')
+    names = veh.get('names') if isinstance(veh, Mapping) else None
+    if isinstance(names, str):
+        return [names]
+    return [n for n in names if isinstance(n, str)] if isinstance(names, (list, tuple)) \
+        else []
+
+
 def apply_overrides(data: Dict[str, Any], overrides: Iterable[str]) -> Dict[str, Any]:
     """Apply ``section.key=value`` strings to a nested params mapping (in place; returned)."""
+    vehicle_keys = []
     for item in overrides:
         if '=' not in item:
             raise ConfigError(item, None, 'KEY=VALUE, e.g. deck.span=30')
         key, text = item.split('=', 1)
-        parts = key.strip().split('.')
-        if parts[0] == 'vehicles' and len(parts) > 2 and parts[1].isdigit():
-            names = (data.get('vehicles') or {}).get('names') or ['truck']
-            idx = int(parts[1])
-            if idx >= len(names):
-                raise ConfigError(key, text, f'a vehicle index below {len(names)}')
-            parts[1] = names[idx]
+        key = key.strip()
+        parts = key.split('.')
+        if parts[0] == 'vehicles' and len(parts) > 2:
+            names = _vehicle_names(data)
+            if parts[1].isdigit():
+                idx = int(parts[1])
+                if idx >= len(names):
+                    raise ConfigError(key, text, _which_vehicle(names))
+                parts[1] = names[idx]
+            vehicle_keys.append((key, text, parts[1]))
         node = data
         for p in parts[:-1]:
             nxt = node.get(p)
@@ -204,8 +249,19 @@ def apply_overrides(data: Dict[str, Any], overrides: Iterable[str]) -> Dict[str,
                 nxt = {}
                 node[p] = nxt
             node = nxt
-        node[parts[-1]] = parse_value(text)
+        node[parts[-1]] = parse_value(text, key)
+    names = _vehicle_names(data)
+    for key, text, name in vehicle_keys:
+        if name not in names:
+            raise ConfigError(key, text, _which_vehicle(names))
     return data
+
+
+def _which_vehicle(names: Sequence[str]) -> str:
+    if not names:
+        return 'a vehicle listed in vehicles.names (there is none)'
+    return (f'a vehicle index in [0, {len(names) - 1}] or the name of a vehicle in '
+            f'vehicles.names ({", ".join(names)})')
 
 
 def load_dict(path: PathArg = None, overrides: Iterable[str] = ()) -> Dict[str, Any]:
@@ -217,14 +273,7 @@ def load_dict(path: PathArg = None, overrides: Iterable[str] = ()) -> Dict[str, 
     data = to_dict(VbiConfig())
     paths = [] if path is None else [path] if isinstance(path, (str, Path)) else list(path)
     for path in paths:
-        p = Path(path)
-        if not p.is_file():
-            raise ConfigError('--config', str(path), 'an existing YAML file')
-        try:
-            doc = yaml.safe_load(p.read_text())
-        except yaml.YAMLError as exc:
-            raise ConfigError(str(path), 'unparsable YAML', f'valid YAML ({exc})') from None
-        params = _unwrap_params(doc, str(path))
+        params = _unwrap_params(read_yaml_file(path), str(path))
         if 'vehicles' in params:
             data.pop('vehicles')
         _merge(data, params)
