@@ -16,7 +16,7 @@ from vbi_twin.core.errors import ConfigError
 from vbi_twin.core.kernels import band_for_kernels, factor_for_kernels
 from vbi_twin.core.modal import Modes, rayleigh_coefficients, structure_modes
 from vbi_twin.core.profiles import ProfileArrays, profile_arrays
-from vbi_twin.core.structures import Assembly, corridor_assembly
+from vbi_twin.core.structures import Assembly, BeamSpec, corridor_assembly, corridor_specs
 from vbi_twin.core.vehicles import Fleet, build_fleet, time_off_deck
 
 #: Time steps per period required for the modes the dt check looks at.
@@ -76,12 +76,12 @@ def _finite_positive(key: str, what: str, value: float, zero: bool = False) -> N
                           ' (check the inputs it is derived from)')
 
 
-def check_derived(asm: Assembly, modes: Dict[str, Modes]) -> None:
+def check_derived(specs: Tuple[BeamSpec, ...]) -> None:
     """
     Check the derived quantities of the structures: finite and positive, else the inputs are not.
 
-    ``E A``, ``E I`` and ``rho A`` of every structure, the foundation constants of the slabs and
-    the natural frequencies.
+    ``E A``, ``E I`` and ``rho A`` of every structure and the foundation constants of the
+    slabs (the frequencies are checked by :func:`check_frequencies`).
 
     Raises
     ------
@@ -89,23 +89,26 @@ def check_derived(asm: Assembly, modes: Dict[str, Modes]) -> None:
         Naming the derived quantity (e.g. ``deck E I``) and its value.
 
     """
-    for s in asm.specs:
-        section = 'deck' if s.name == 'deck' else 'slab'
-        _finite_positive(f'{section} E A ({s.name})', 'axial stiffness (N)', s.ea)
-        _finite_positive(f'{section} E I ({s.name})', 'bending stiffness (N m^2)', s.ei)
-        _finite_positive(f'{section} rho A ({s.name})', 'mass per length (kg/m)', s.rho_a)
+    for s in specs:
+        _finite_positive(f'{s.name} E A', 'axial stiffness (N)', s.ea)
+        _finite_positive(f'{s.name} E I', 'bending stiffness (N m^2)', s.ei)
+        _finite_positive(f'{s.name} rho A', 'mass per length (kg/m)', s.rho_a)
         fd = s.foundation
         if fd is not None:
-            _finite_positive(f'soil Winkler k ({s.name})', 'foundation modulus (Pa)',
-                             fd.winkler, zero=True)
-            _finite_positive(f'soil shear k_s ({s.name})', 'shear-layer stiffness (N)',
-                             fd.shear, zero=True)
-            _finite_positive(f'soil mass m_f ({s.name})', 'foundation mass (kg/m)', fd.mass,
+            _finite_positive(f'{s.name} foundation k', 'Winkler modulus (Pa)', fd.winkler,
                              zero=True)
-        f = modes[s.name].frequencies
+            _finite_positive(f'{s.name} foundation k_s', 'shear-layer stiffness (N)',
+                             fd.shear, zero=True)
+            _finite_positive(f'{s.name} foundation m_f', 'foundation mass (kg/m)', fd.mass,
+                             zero=True)
+
+
+def check_frequencies(modes: Dict[str, Modes]) -> None:
+    """Raise :class:`ConfigError` unless every structure has finite positive frequencies."""
+    for name, m in modes.items():
+        f = m.frequencies
         if f.size == 0 or not np.all(np.isfinite(f)) or not f[0] > 0.0:
-            raise ConfigError(f'{section} natural frequencies ({s.name})',
-                              float(f[0]) if f.size else None,
+            raise ConfigError(f'{name} natural frequencies', float(f[0]) if f.size else None,
                               'finite positive frequencies (check the stiffness and the mass)')
 
 
@@ -121,16 +124,14 @@ def _cholesky(band: np.ndarray, what: str) -> np.ndarray:
 def structural_model(deck: DeckConfig, slab: SlabConfig, soil: SoilConfig,
                      solver: SolverConfig) -> StructuralModel:
     """Build (and cache) the structural model; runs that differ only in vehicles share it."""
+    check_derived(corridor_specs(deck, slab, soil))
     asm = corridor_assembly(deck, slab, soil)
-    for s in asm.specs:                      # before the eigenproblem, which needs them finite
-        _finite_positive(f'{s.name} E I', 'bending stiffness (N m^2)', s.ei)
-        _finite_positive(f'{s.name} rho A', 'mass per length (kg/m)', s.rho_a)
     try:
         modes = {s.name: structure_modes(asm, i, 6) for i, s in enumerate(asm.specs)}
-    except (ValueError, np.linalg.LinAlgError, scipy.linalg.LinAlgError) as exc:
+    except (ValueError, np.linalg.LinAlgError) as exc:
         raise ConfigError('structure', 'no natural frequencies',
                           f'finite stiffness and mass matrices ({exc})') from None
-    check_derived(asm, modes)
+    check_frequencies(modes)
     c_band = np.zeros_like(asm.k_band)
     rayleigh = {}
     zi, zj = solver.damping_ratios
