@@ -18,7 +18,8 @@ class ConfigError(VbiError, ValueError):
         self.key = key
         self.value = value
         self.allowed = allowed
-        super().__init__(f'{key} = {value!r}: expected {allowed}')
+        shown = key if str(key).isprintable() else repr(key)
+        super().__init__(f'{shown} = {value!r}: expected {allowed}')
 
 
 class DivergenceError(VbiError, RuntimeError):

@@ -117,7 +117,8 @@ def _vehicles(data: Any) -> tuple:
     for name in names:  # entries not listed in names are a library of presets, unused
         if not isinstance(data.get(name), Mapping):
             raise ConfigError(f'vehicles.{name}', data.get(name),
-                              'a mapping of vehicle parameters (preset, speed, ...)')
+                              'a mapping of vehicle parameters (preset, speed, ...) for the '
+                              f'vehicle {name!r} of vehicles.names')
         entry = dict(data[name])
         where = f'vehicles.{name}'
         if 'axles' in entry:
@@ -230,10 +231,15 @@ def apply_overrides(data: Dict[str, Any], overrides: Iterable[str]) -> Dict[str,
     vehicle_keys = []
     for item in overrides:
         if '=' not in item:
-            raise ConfigError(item, None, 'KEY=VALUE, e.g. deck.span=30')
+            raise ConfigError('--set', item, 'KEY=VALUE, e.g. deck.span=30')
         key, text = item.split('=', 1)
         key = key.strip()
         parts = key.split('.')
+        if not all(parts):
+            raise ConfigError('--set', item, 'KEY=VALUE with a dotted key such as deck.span')
+        if parts[0] not in (*_SECTIONS, 'vehicles'):
+            raise ConfigError(key, text, 'a key in a section: '
+                              + ', '.join(sorted([*_SECTIONS, 'vehicles'])))
         if parts[0] == 'vehicles' and len(parts) > 2:
             names = _vehicle_names(data)
             if parts[1].isdigit():

@@ -137,4 +137,5 @@ def read_yaml_file(path: Union[str, Path]) -> Any:
         raise ConfigError(f'{path}:{exc.line}', exc.key,
                           'each key once in a mapping (this key is repeated)') from None
     except yaml.YAMLError as exc:
-        raise ConfigError(str(path), 'unparsable YAML', f'valid YAML ({exc})') from None
+        reason = ' '.join(str(exc).split())          # one line
+        raise ConfigError(str(path), 'unparsable YAML', f'valid YAML ({reason})') from None
