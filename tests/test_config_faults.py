@@ -299,3 +299,46 @@ def test_first_crossing_reports_compilation_apart(tmp_path):
     assert again.returncode == 0 and 'compiled' not in again.stderr + again.stdout
     data = json.loads(again.stdout)
     assert math.isfinite(data['impact_factor'])
+
+
+# --- 8. one table: ROS parameter descriptors ---------------------------------------------
+
+def test_node_parameters_carry_ranges_and_are_read_only(ros_domain_id):
+    import rclpy
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+    from vbi_twin.core.parameters import PARAMS
+    from vbi_twin.nodes.bridge_node import BridgeNode
+    from vbi_twin.nodes.params import declare_config, declare_overrides, declare_settings
+
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        node = Node('vbi_params_probe', context=context, parameter_overrides=[
+            Parameter('deck.span', value=30.0), Parameter('rate', value=2.0),
+            Parameter('solver.block_steps', value=10)])
+        declare_overrides(node)
+        settings = declare_settings(node, BridgeNode.SETTINGS)
+        cfg = declare_config(node)
+        assert cfg.deck.span == 30.0 and settings['rate'] == 2.0
+        span = node.describe_parameter('deck.span')             # given as an override
+        assert span.read_only and 'm' in span.description
+        assert span.floating_point_range[0].from_value == PARAMS['deck.span'].lo
+        assert span.floating_point_range[0].to_value == PARAMS['deck.span'].hi
+        modulus = node.describe_parameter('deck.modulus')       # declared from the defaults
+        assert modulus.read_only and modulus.floating_point_range[0].to_value == 1e13
+        assert 'allowed: [1e+06, 1e+13]' == modulus.additional_constraints
+        steps = node.describe_parameter('solver.block_steps')
+        assert (steps.integer_range[0].from_value, steps.integer_range[0].to_value) == (1, 1000)
+        rate = node.describe_parameter('rate')                  # a node setting
+        assert rate.read_only and rate.floating_point_range[0].from_value == 0.0
+        mode = node.describe_parameter('mode')
+        assert mode.read_only and 'lockstep | realtime' in mode.additional_constraints
+        for name, value in (('rate', 3.0), ('deck.span', 31.0), ('deck.modulus', 3e10),
+                            ('mode', 'realtime')):
+            result = node.set_parameters([Parameter(name, value=value)])[0]
+            assert not result.successful and 'read-only' in result.reason
+        assert node.get_parameter('rate').value == 2.0
+        node.destroy_node()
+    finally:
+        rclpy.shutdown(context=context)

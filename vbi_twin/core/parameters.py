@@ -80,7 +80,7 @@ class Param:
     def allowed(self) -> str:
         """Return the allowed values as text (the ``allowed`` column of ``vbi-twin config``)."""
         if self.kind == 'choice':
-            text = ' | '.join(str(c) for c in self.choices)
+            text = ' | '.join(f'{c:+d}' if isinstance(c, int) else str(c) for c in self.choices)
         elif self.kind == 'bool':
             text = 'true | false'
         elif self.kind == 'text':
@@ -93,6 +93,8 @@ class Param:
             text = f'{self.count} integers in {self.interval()}'
         else:
             text = self.interval()
+        if self.optional and self.note.startswith('unset'):
+            return f'{text} or {self.note}'
         if self.optional:
             text += ' or unset'
         return f'{text}; {self.note}' if self.note else text

@@ -6,28 +6,33 @@ parameter under ``deck.``, ``slab.``, ``soil.``, ``profile.``, ``solver.`` and `
 (the flat form of :func:`vbi_twin.io.config.to_params`, as a ROS 2 params file written by
 :func:`vbi_twin.io.config.dump_yaml` gives it), builds the validated
 :class:`~vbi_twin.core.config.VbiConfig` with :func:`~vbi_twin.io.config.from_params`, and then
-declares the parameters that were not given with their resolved values, read-only, so that the
-whole configuration is visible with ``ros2 param list``.
+declares the parameters that were not given with their resolved values, so that the whole
+configuration is visible with ``ros2 param list``.
 
 Node settings (``mode``, ``truck_timeout``, ...) are declared from :class:`Setting` rows and
 checked; a bad value raises :class:`~vbi_twin.core.errors.ConfigError` naming the parameter,
 which the node turns into exit code 2.
+
+Every parameter, configuration and setting, is read-only once checked (a node reads them once
+at start, so ``ros2 param set`` is refused instead of changing nothing), and its descriptor
+carries the unit, the allowed values and the range (``FloatingPointRange`` /
+``IntegerRange``) of the one table :mod:`vbi_twin.core.parameters`.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-import math
+import sys
 from typing import Any, Callable, Dict, Optional, Sequence
 
-from rcl_interfaces.msg import ParameterDescriptor
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from vbi_twin.core.config import VbiConfig
 from vbi_twin.core.errors import ConfigError
+from vbi_twin.core.parameters import Param, param_for
 from vbi_twin.io.config import from_params, to_params
-from vbi_twin.io.describe import PARAM_INFO
 
 #: Parameter prefixes that belong to the twin's configuration.
 CONFIG_SECTIONS = ('deck', 'slab', 'soil', 'profile', 'solver', 'vehicles')
@@ -35,12 +40,50 @@ CONFIG_SECTIONS = ('deck', 'slab', 'soil', 'profile', 'solver', 'vehicles')
 ROS_OWN = ('use_sim_time', 'start_type_description_service')
 
 
-def _describe(key: str) -> str:
-    info = PARAM_INFO.get(key)
-    if info is None and key.startswith('vehicles.'):
-        info = PARAM_INFO.get('.'.join(key.split('.')[2:]))
-    unit, allowed = info or ('-', '')
-    return f'unit: {unit}; allowed: {allowed}' if allowed else f'unit: {unit}'
+#: Largest bounds a ROS range holds (an unbounded side of a table entry).
+_FLOAT_MAX = sys.float_info.max
+_INT_MAX = 2 ** 63 - 1
+
+
+def descriptor(param: Optional[Param], description: str, type_: int) -> ParameterDescriptor:
+    """
+    Read-only descriptor of a parameter with its table entry's unit, allowed values and range.
+
+    Parameters
+    ----------
+    param : Param or None
+        Table entry (None: the description only).
+    description : str
+        What the parameter is.
+    type_ : int
+        ``Parameter.Type`` value of the declared parameter: the range is a
+        ``FloatingPointRange`` for doubles, an ``IntegerRange`` for integers (and their arrays).
+
+    """
+    d = ParameterDescriptor(description=description, read_only=True, type=type_)
+    if param is None:
+        return d
+    d.description = (f'{description} ({param.unit})' if param.unit != '-' else description)
+    d.additional_constraints = f'allowed: {param.allowed()}'
+    if not param.numeric:
+        return d
+    lo, hi = param.lo, param.hi
+    if type_ in (Parameter.Type.DOUBLE.value, Parameter.Type.DOUBLE_ARRAY.value):
+        d.floating_point_range = [FloatingPointRange(
+            from_value=float(lo) if lo is not None else -_FLOAT_MAX,
+            to_value=float(hi) if hi is not None else _FLOAT_MAX, step=0.0)]
+    elif type_ in (Parameter.Type.INTEGER.value, Parameter.Type.INTEGER_ARRAY.value) \
+            and param.kind in ('int', 'ints'):
+        d.integer_range = [IntegerRange(
+            from_value=int(lo) if lo is not None else -_INT_MAX,
+            to_value=int(hi) if hi is not None else _INT_MAX, step=1)]
+    return d
+
+
+def _seal(node: Node, name: str, param: Optional[Param], description: str) -> None:
+    """Give a declared, checked parameter its read-only descriptor with the range."""
+    type_ = node.get_parameter(name).type_.value
+    node.set_descriptor(name, descriptor(param, description, type_))
 
 
 def declare_overrides(node: Node) -> None:
@@ -84,11 +127,15 @@ def declare_config(node: Node) -> VbiConfig:
         for key, param in node.get_parameters_by_prefix(section).items():
             flat[f'{section}.{key}'] = param.value
     cfg = from_params(flat)
+    for key in flat:
+        p = param_for(key)
+        _seal(node, key, p, p.description if p is not None else key)
     for key, value in to_params(cfg).items():
         if node.has_parameter(key) or (isinstance(value, (list, tuple)) and not value):
             continue
-        node.declare_parameter(key, list(value) if isinstance(value, tuple) else value,
-                               ParameterDescriptor(description=_describe(key), read_only=True))
+        p = param_for(key)
+        node.declare_parameter(key, list(value) if isinstance(value, tuple) else value)
+        _seal(node, key, p, p.description if p is not None else key)
     return cfg
 
 
@@ -119,35 +166,34 @@ class Setting:
 def number(lo: Optional[float] = None, hi: Optional[float] = None,
            lo_open: bool = False) -> Callable[[str, Any], float]:
     """Check for a finite number in ``[lo, hi]`` (``(lo, hi]`` with ``lo_open``)."""
+    param = Param('', '-', 'float', lo, hi, lo_open=lo_open)
+
     def check(name: str, value: Any) -> float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)) \
-                or not math.isfinite(value):
-            raise ConfigError(name, value, 'a finite number')
-        if lo is not None and (value <= lo if lo_open else value < lo):
-            raise ConfigError(name, value, f'a number {">" if lo_open else ">="} {lo:g}')
-        if hi is not None and value > hi:
-            raise ConfigError(name, value, f'a number <= {hi:g}')
+        param.check(value, name)
         return float(value)
+    check.param = param
     return check
 
 
 def integer(lo: int, hi: Optional[int] = None) -> Callable[[str, Any], int]:
     """Check for an integer in ``[lo, hi]``."""
+    param = Param('', '-', 'int', lo, hi)
+
     def check(name: str, value: Any) -> int:
-        if isinstance(value, bool) or not isinstance(value, int) or value < lo \
-                or (hi is not None and value > hi):
-            top = hi if hi is not None else 'inf'
-            raise ConfigError(name, value, f'an integer in [{lo}, {top}]')
+        param.check(value, name)
         return int(value)
+    check.param = param
     return check
 
 
 def choice(*options: str) -> Callable[[str, Any], str]:
     """Check for one of the given strings."""
+    param = Param('', '-', 'choice', choices=tuple(options))
+
     def check(name: str, value: Any) -> str:
-        if value not in options:
-            raise ConfigError(name, value, 'one of ' + ', '.join(repr(o) for o in options))
+        param.check(value, name)
         return value
+    check.param = param
     return check
 
 
@@ -190,9 +236,9 @@ def declare_settings(node: Node, settings: Sequence[Setting]) -> Dict[str, Any]:
         if node.has_parameter(s.name):
             value = node.get_parameter(s.name).value
         else:
-            value = node.declare_parameter(
-                s.name, s.default, ParameterDescriptor(description=s.description)).value
+            value = node.declare_parameter(s.name, s.default).value
         out[s.name] = s.check(s.name, value)
+        _seal(node, s.name, getattr(s.check, 'param', None), s.description)
     return out
 
 
