@@ -48,8 +48,8 @@ def junk_texts():
                          '!!python/object:os.system ls', '? [a]\n: 1', '*undefined']))
 
 
-def keys():
-    """Real keys (as given and by vehicle index), near misses and nonsense."""
+def set_keys():
+    """Draw real configuration keys (as given and by vehicle index), near misses, nonsense."""
     real = st.sampled_from(FLAT_KEYS)
     by_index = real.filter(lambda k: k.startswith('vehicles.truck.')).map(
         lambda k: k.replace('vehicles.truck.', 'vehicles.0.'))
@@ -72,7 +72,7 @@ def _named(message: str, key: str) -> bool:
 
 
 @PROPS
-@given(key=keys(), text=st.one_of(number_texts(), junk_texts()))
+@given(key=set_keys(), text=st.one_of(number_texts(), junk_texts()))
 @example(key='soil.winkler', text='1.2e8')
 @example(key='vehicles.hl9e.speed', text='20')
 @example(key='vehicles.-1.speed', text='20')
