@@ -14,7 +14,7 @@ from vbi_twin.commands.common import (add_config_args, config_from_args, config_
                                       output_dir, print_json)
 from vbi_twin.core import kernels
 from vbi_twin.core.config import VbiConfig
-from vbi_twin.core.model import build_model
+from vbi_twin.core.model import build_model, Model
 from vbi_twin.core.simulate import require_result, simulate
 from vbi_twin.io.config import dump_yaml
 from vbi_twin.io.describe import describe
@@ -78,9 +78,9 @@ def _compile_misses() -> int:
     return total
 
 
-def warm_up(cfg: VbiConfig) -> Optional[float]:
+def warm_up(cfg: VbiConfig, model: Optional[Model] = None) -> Optional[float]:
     """
-    Run the compiled kernels of ``cfg``'s coupling on a two-step run.
+    Run the compiled kernels of ``cfg``'s coupling on a two-step run of its model.
 
     A timed run that follows then measures the stepping alone.
 
@@ -91,11 +91,10 @@ def warm_up(cfg: VbiConfig) -> Optional[float]:
         of the kernels), None when its on-disk cache had them all.
 
     """
-    short = dataclasses.replace(cfg, solver=dataclasses.replace(
-        cfg.solver, duration=2.0 * cfg.solver.dt))
+    short = dataclasses.replace(model or build_model(cfg), n_steps=2)
     before = _compile_misses()
     t0 = time.perf_counter()
-    simulate(short)
+    simulate(cfg, short)
     wall = time.perf_counter() - t0
     return wall if _compile_misses() > before else None
 
@@ -113,7 +112,7 @@ def cmd_crossing(args: argparse.Namespace) -> int:
     if args.out:
         output_dir('--out', args.out)
     m = build_model(cfg)
-    note = _compile_note(warm_up(cfg))
+    note = _compile_note(warm_up(cfg, m))
     res = require_result(simulate(cfg, m))
     summary = res.summary()
     if args.out:
@@ -192,10 +191,11 @@ def cmd_validate(args: argparse.Namespace) -> int:
 def cmd_bench(args: argparse.Namespace) -> int:
     """Time the crossing (compiled kernels warmed up first)."""
     cfg = config_from_args(args)
-    note = _compile_note(warm_up(cfg))
+    model = build_model(cfg)
+    note = _compile_note(warm_up(cfg, model))
     if note:
         sys.stdout.write(note + '\n')
-    require_result(simulate(cfg))
+    require_result(simulate(cfg, model))
     walls = []
     for _ in range(max(args.repeat, 1)):
         t0 = time.perf_counter()
