@@ -15,7 +15,7 @@ import yaml
 from vbi_twin.core.config import VbiConfig
 from vbi_twin.core.errors import ConfigError
 from vbi_twin.core.parameters import PARAMETERS, param_for
-from vbi_twin.io.config import load_config, to_params
+from vbi_twin.io.config import from_params, load_config, to_params
 from vbi_twin.io.params_yaml import load_yaml, to_number
 
 FLAT_KEYS = sorted(to_params(VbiConfig()))
@@ -194,3 +194,24 @@ def test_any_file_bytes_give_a_config_or_a_config_error(tmp_path_factory, raw):
         load_config(path)
     except ConfigError:
         pass
+
+
+ros_values = st.one_of(st.booleans(), finite, st.integers(-2 ** 63, 2 ** 63 - 1),
+                       st.text(max_size=8), st.lists(finite, max_size=3),
+                       st.lists(st.integers(-5, 5), max_size=3), st.lists(st.text(max_size=3),
+                                                                          max_size=3))
+
+
+@PROPS
+@given(flat=st.dictionaries(st.one_of(st.sampled_from(FLAT_KEYS), set_keys(),
+                                      st.sampled_from(FLAT_KEYS).map(lambda k: k + '.x')),
+                            ros_values, max_size=6))
+@example(flat={'deck.span': 3.0, 'deck.span.x': 1.0})
+def test_ros_parameters_give_a_config_or_a_config_error(flat):
+    """What a node reads from its parameters (typed ROS values under any names)."""
+    try:
+        cfg = from_params(flat)
+    except ConfigError as exc:
+        assert '\n' not in str(exc)
+    else:
+        assert isinstance(cfg, VbiConfig)

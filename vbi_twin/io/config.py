@@ -327,11 +327,15 @@ def to_params(cfg: VbiConfig) -> Dict[str, Any]:
 def from_params(flat: Mapping[str, Any]) -> VbiConfig:
     """Inverse of :func:`to_params`."""
     nested: Dict[str, Any] = {}
-    for key, value in flat.items():
+    for key, value in sorted(flat.items()):
         node = nested
-        parts = key.split('.')
+        parts = str(key).split('.')
         for p in parts[:-1]:
             node = node.setdefault(p, {})
+            if not isinstance(node, dict):
+                raise ConfigError(key, value, f'a parameter whose prefix {p!r} is not one too')
+        if isinstance(node.get(parts[-1]), dict):
+            raise ConfigError(key, value, 'a parameter that is not also a prefix of others')
         node[parts[-1]] = list(value) if isinstance(value, tuple) else value
     return from_dict(nested)
 
