@@ -342,3 +342,11 @@ def test_node_parameters_carry_ranges_and_are_read_only(ros_domain_id):
         node.destroy_node()
     finally:
         rclpy.shutdown(context=context)
+
+
+@pytest.mark.parametrize('body', ['    deck: 0\n', '    deck: []\n', "    deck: ''\n",
+                                  '    deck: false\n'])
+def test_a_section_that_is_not_a_mapping_is_refused(tmp_path, body):
+    path = params_file(tmp_path / 'section.yaml', body)
+    with pytest.raises(ConfigError, match='deck = .*: expected a mapping'):
+        load_config(path)

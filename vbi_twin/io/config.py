@@ -135,7 +135,7 @@ def from_dict(data: Mapping[str, Any]) -> VbiConfig:
     kwargs: Dict[str, Any] = {}
     for key, value in data.items():
         if key in _SECTIONS:
-            kwargs[key] = _build(_SECTIONS[key], value or {}, key)
+            kwargs[key] = _build(_SECTIONS[key], {} if value is None else value, key)
         elif key == 'vehicles':
             kwargs[key] = _vehicles(value)
         else:
@@ -179,7 +179,8 @@ def _unwrap_params(doc: Any, path: str) -> Dict[str, Any]:
     for node, body in doc.items():
         if isinstance(body, Mapping) and 'ros__parameters' in body:
             found = True
-            params = body['ros__parameters'] or {}
+            params = body['ros__parameters']
+            params = {} if params is None else params
             if not isinstance(params, Mapping):
                 raise ConfigError(f'{path}: {node}.ros__parameters', params,
                                   'a mapping of parameters')
