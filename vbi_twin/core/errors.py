@@ -18,8 +18,13 @@ class ConfigError(VbiError, ValueError):
         self.key = key
         self.value = value
         self.allowed = allowed
-        super().__init__(f'{key} = {value!r}: expected {allowed}')
+        shown = key if str(key).isprintable() else repr(key)
+        super().__init__(f'{shown} = {value!r}: expected {allowed}')
 
 
 class DivergenceError(VbiError, RuntimeError):
     """The time integration produced a non-finite state."""
+
+
+class ResultError(VbiError, RuntimeError):
+    """A run finished but its result means nothing (no steps, or a non-finite 1+IM)."""

@@ -16,7 +16,7 @@ from vbi_twin.core.errors import ConfigError
 from vbi_twin.core.kernels import band_for_kernels, factor_for_kernels
 from vbi_twin.core.modal import Modes, rayleigh_coefficients, structure_modes
 from vbi_twin.core.profiles import ProfileArrays, profile_arrays
-from vbi_twin.core.structures import Assembly, corridor_assembly
+from vbi_twin.core.structures import Assembly, BeamSpec, corridor_assembly, corridor_specs
 from vbi_twin.core.vehicles import Fleet, build_fleet, time_off_deck
 
 #: Time steps per period required for the modes the dt check looks at.
@@ -70,12 +70,68 @@ class StructuralModel:
         return any(s.name == name for s in self.asm.specs)
 
 
+def _finite_positive(key: str, what: str, value: float, zero: bool = False) -> None:
+    if not (math.isfinite(value) and (value >= 0.0 if zero else value > 0.0)):
+        raise ConfigError(key, value, f'a finite {"non-negative" if zero else "positive"} {what}'
+                          ' (check the inputs it is derived from)')
+
+
+def check_derived(specs: Tuple[BeamSpec, ...]) -> None:
+    """
+    Check the derived quantities of the structures: finite and positive, else the inputs are not.
+
+    ``E A``, ``E I`` and ``rho A`` of every structure and the foundation constants of the
+    slabs (the frequencies are checked by :func:`check_frequencies`).
+
+    Raises
+    ------
+    ConfigError
+        Naming the derived quantity (e.g. ``deck E I``) and its value.
+
+    """
+    for s in specs:
+        _finite_positive(f'{s.name} E A', 'axial stiffness (N)', s.ea)
+        _finite_positive(f'{s.name} E I', 'bending stiffness (N m^2)', s.ei)
+        _finite_positive(f'{s.name} rho A', 'mass per length (kg/m)', s.rho_a)
+        fd = s.foundation
+        if fd is not None:
+            _finite_positive(f'{s.name} foundation k', 'Winkler modulus (Pa)', fd.winkler,
+                             zero=True)
+            _finite_positive(f'{s.name} foundation k_s', 'shear-layer stiffness (N)',
+                             fd.shear, zero=True)
+            _finite_positive(f'{s.name} foundation m_f', 'foundation mass (kg/m)', fd.mass,
+                             zero=True)
+
+
+def check_frequencies(modes: Dict[str, Modes]) -> None:
+    """Raise :class:`ConfigError` unless every structure has finite positive frequencies."""
+    for name, m in modes.items():
+        f = m.frequencies
+        if f.size == 0 or not np.all(np.isfinite(f)) or not f[0] > 0.0:
+            raise ConfigError(f'{name} natural frequencies', float(f[0]) if f.size else None,
+                              'finite positive frequencies (check the stiffness and the mass)')
+
+
+def _cholesky(band: np.ndarray, what: str) -> np.ndarray:
+    try:
+        return scipy.linalg.cholesky_banded(band, lower=False)
+    except (ValueError, np.linalg.LinAlgError) as exc:
+        raise ConfigError(what, 'not factorable', f'a finite positive definite matrix ({exc});'
+                          ' check the stiffness and mass inputs') from None
+
+
 @functools.lru_cache(maxsize=32)
 def structural_model(deck: DeckConfig, slab: SlabConfig, soil: SoilConfig,
                      solver: SolverConfig) -> StructuralModel:
     """Build (and cache) the structural model; runs that differ only in vehicles share it."""
+    check_derived(corridor_specs(deck, slab, soil))
     asm = corridor_assembly(deck, slab, soil)
-    modes = {s.name: structure_modes(asm, i, 6) for i, s in enumerate(asm.specs)}
+    try:
+        modes = {s.name: structure_modes(asm, i, 6) for i, s in enumerate(asm.specs)}
+    except (ValueError, np.linalg.LinAlgError) as exc:
+        raise ConfigError('structure', 'no natural frequencies',
+                          f'finite stiffness and mass matrices ({exc})') from None
+    check_frequencies(modes)
     c_band = np.zeros_like(asm.k_band)
     rayleigh = {}
     zi, zj = solver.damping_ratios
@@ -94,8 +150,8 @@ def structural_model(deck: DeckConfig, slab: SlabConfig, soil: SoilConfig,
         c_band[:, lo:hi] = alpha * asm.m_band[:, lo:hi] + beta * asm.k_band[:, lo:hi]
     nm = newmark.constants(solver.dt)
     k_eff = asm.k_band + nm[0] * asm.m_band + nm[1] * c_band
-    fac = scipy.linalg.cholesky_banded(k_eff, lower=False)
-    kfac = scipy.linalg.cholesky_banded(asm.k_band, lower=False)
+    fac = _cholesky(k_eff, 'K + a0 M + a1 C (effective stiffness)')
+    kfac = _cholesky(asm.k_band, 'K (stiffness)')
     deck_modes = modes['deck'].frequencies
     for n in (0, 1):
         if n < len(deck_modes) and solver.dt > 1.0 / (STEPS_PER_PERIOD * deck_modes[n]):
