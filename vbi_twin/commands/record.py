@@ -2,7 +2,8 @@
 Recording subcommands: ``recover``, ``to-rrd``, ``view``, ``mcap-info``.
 
 Exit codes: 0 success, 1 nothing readable or a failed run, 2 bad input (a file that is not
-MCAP, a missing file, bad arguments).  A truncated or damaged recording is not an error: the
+MCAP, a missing file, bad arguments, an output path that is a directory, cannot be written or
+is the input file; output paths are checked before anything is read).  A truncated or damaged recording is not an error: the
 commands say what is readable and work on that.
 """
 
@@ -82,9 +83,14 @@ def _open_error(exc: Exception) -> int:
 
 def cmd_recover(args: argparse.Namespace) -> int:
     """Rewrite the readable messages of ``broken`` into ``fixed``."""
-    from vbi_twin.io.mcap_rosbag2 import McapError, recover
+    from vbi_twin.io.mcap_rosbag2 import McapError, McapWriteError, recover
+    from vbi_twin.io.outputs import OutputPathError, check_output
     try:
+        check_output(args.fixed, [args.broken])
         rep = recover(args.broken, args.fixed)
+    except (OutputPathError, McapWriteError) as exc:
+        _err(str(exc))
+        return 2
     except (OSError, McapError) as exc:
         return _open_error(exc)
     if args.json:
@@ -145,25 +151,45 @@ def cmd_to_rrd(args: argparse.Namespace) -> int:
     """Convert a recorded session to ``.rrd``."""
     from vbi_twin.io.mcap_rerun import mcap_to_rrd
     from vbi_twin.io.mcap_rosbag2 import McapError
+    from vbi_twin.io.outputs import OutputPathError, check_output
+    from vbi_twin.io.rerun_sink import RerunSinkError
     roles = _roles(args.map)
+    try:
+        check_output(args.out, [args.file])
+    except OutputPathError as exc:
+        _err(str(exc))
+        return 2
     try:
         rep = mcap_to_rrd(args.file, args.out, exaggeration=args.exaggeration,
                           points_rate_hz=args.points_rate, roles=roles)
+    except OutputPathError as exc:
+        _err(str(exc))
+        return 2
+    except RerunSinkError as exc:
+        _err(str(exc))
+        return 1
     except (OSError, McapError) as exc:
         return _open_error(exc)
-    if not rep.source.complete:
-        _err('the recording is incomplete; converted what is readable: '
-             + rep.source.describe())
+    src = rep.source
+    if not src.messages:
+        _err(f'nothing readable in {src.path}: {src.problem or "it holds no message"}; '
+             'nothing written')
+        return 1
+    if not src.complete:
+        _err('the recording is incomplete; converted what is readable: ' + src.describe())
+    if rep.malformed:
+        _err(f'{rep.malformed} malformed messages skipped (first: {rep.malformed_first})')
     if args.json:
-        print_json({'input': rep.source.path, 'output': args.out,
-                    'complete': rep.source.complete, 'problem': rep.source.problem,
-                    'messages': rep.source.messages, 'used': rep.used, 'skipped': rep.skipped,
+        print_json({'input': src.path, 'output': rep.output,
+                    'complete': src.complete, 'problem': src.problem,
+                    'messages': src.messages, 'used': rep.used, 'skipped': rep.skipped,
                     'rows': rep.rows, 'decode_errors': rep.decode_errors,
+                    'malformed': rep.malformed,
                     'exaggeration': rep.exaggeration, 'seconds': rep.seconds})
     else:
-        sys.stdout.write(rep.describe() + f'\nwrote {args.out}\n')
-    if not rep.used:
-        _err('none of the topics is a twin topic; nothing to show')
+        sys.stdout.write(rep.describe() + (f'\nwrote {rep.output}\n' if rep.output else '\n'))
+    if rep.output is None:
+        _err('none of the topics is a twin topic; nothing written')
         return 1
     return 0
 
@@ -173,12 +199,19 @@ def cmd_view(args: argparse.Namespace) -> int:
     from vbi_twin.core.model import build_model
     from vbi_twin.core.simulate import simulate
     from vbi_twin.io.rerun_sink import RerunSinkError, view_result
-    cfg = config_from_args(args)
-    model = build_model(cfg)
-    res = simulate(cfg, model)
+    from vbi_twin.io.outputs import OutputPathError, check_output
     rrd = args.rrd
     if rrd is None and args.rerun_connect is None and not args.rerun_serve:
         rrd = 'out/vbi_twin.rrd'
+    if rrd is not None:
+        try:
+            check_output(rrd)
+        except OutputPathError as exc:
+            _err(str(exc))
+            return 2
+    cfg = config_from_args(args)
+    model = build_model(cfg)
+    res = simulate(cfg, model)
     t0 = time.perf_counter()
     try:
         sink, counts = view_result(res, model, rrd=rrd, connect=args.rerun_connect,

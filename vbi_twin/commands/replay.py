@@ -12,7 +12,8 @@ runs the recorded trucks in-process on the base bridge and on the changed one an
 
 Exit codes: 0 done (also when stopped by SIGINT/SIGTERM, the normal end of ``--loop``);
 1 nothing to replay (no readable message, every topic skipped, no truck input); 2 bad input
-(a file that is not MCAP, a missing file, bad arguments or configuration).  A truncated or
+(a file that is not MCAP, a missing file, bad arguments or configuration, a ``--record`` path
+that is a directory, cannot be written or is the input file).  A truncated or
 damaged recording is not an error: what is readable is used and stderr says what is not.
 """
 
@@ -111,6 +112,13 @@ def _open(path: str) -> Any:
 def cmd_replay(args: argparse.Namespace) -> int:
     """Replay on ROS 2 or re-simulate."""
     _check_args(args)
+    if args.resimulate and args.record:
+        from vbi_twin.io.outputs import OutputPathError, check_output
+        try:
+            check_output(args.record, [args.file])
+        except OutputPathError as exc:
+            _err(str(exc))
+            return 2
     rec = _open(args.file)
     if isinstance(rec, int):
         return rec

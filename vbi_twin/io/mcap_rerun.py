@@ -49,6 +49,7 @@ from typing import Union
 import numpy as np
 
 from vbi_twin.io.mcap_rosbag2 import Recording, Rosbag2McapWriter, ScanReport, cdr_encoder
+from vbi_twin.io.outputs import check_output
 from vbi_twin.io.rerun_sink import CorridorLayout, RerunSink, auto_exaggeration
 
 _LOG = logging.getLogger(__name__)
@@ -238,7 +239,22 @@ def _on_clock(s: Session, msg: Any, t: float, arg: Optional[str]) -> None:
     s.clock = float(msg.clock.sec) + 1e-9 * float(msg.clock.nanosec)
 
 
+class MalformedMessage(ValueError):
+    """A decoded message whose fields do not fit together (e.g. 3 positions for 2 names)."""
+
+
+def _check_joint_state(msg: Any, effort: bool = True) -> None:
+    """Raise :class:`MalformedMessage` unless the arrays have one value per name."""
+    n = len(msg.name)
+    pos = len(msg.position)
+    if n and pos != n:
+        raise MalformedMessage(f'{pos} positions for {n} names')
+    if effort and len(msg.effort) not in (0, pos):
+        raise MalformedMessage(f'{len(msg.effort)} efforts for {pos} positions')
+
+
 def _on_axles(s: Session, msg: Any, t: float, arg: Optional[str]) -> None:
+    _check_joint_state(msg)
     names = tuple(msg.name) or tuple(f'axle{i}' for i in range(len(msg.position)))
     x = np.asarray(msg.position, dtype=float)
     s.axle_t.append(t)
@@ -251,6 +267,7 @@ def _on_axles(s: Session, msg: Any, t: float, arg: Optional[str]) -> None:
 
 
 def _on_surface_js(s: Session, msg: Any, t: float, arg: Optional[str]) -> None:
+    _check_joint_state(msg, effort=False)
     for n, w in zip(msg.name, msg.position):
         s.surface[(round(t, 9), n)] = float(w)
 
@@ -294,6 +311,7 @@ def _on_shape_array(s: Session, msg: Any, t: float, arg: Optional[str]) -> None:
 
 
 def _on_midspan_js(s: Session, msg: Any, t: float, arg: Optional[str]) -> None:
+    _check_joint_state(msg, effort=False)
     for n, w in zip(msg.name, msg.position):
         s.add_midspan(n, t, w)
 
@@ -362,6 +380,9 @@ class ConversionReport:
     decode_errors: int
     seconds: float
     exaggeration: float = 1.0
+    malformed: int = 0
+    malformed_first: str = ''
+    output: Optional[str] = None
 
     def describe(self) -> str:
         """Lines for users."""
@@ -372,17 +393,36 @@ class ConversionReport:
             lines.append(f'  skipped {topic}: {why}')
         if self.decode_errors:
             lines.append(f'  {self.decode_errors} messages could not be decoded (skipped)')
-        lines.append(f'  rerun rows: {self.rows}; {self.seconds:.2f} s')
+        if self.malformed:
+            lines.append(f'  {self.malformed} malformed messages skipped (first: '
+                         f'{self.malformed_first})')
+        if self.output is not None:
+            lines.append(f'  rerun rows: {self.rows}; {self.seconds:.2f} s')
         return '\n'.join(lines)
 
 
+@dataclass
+class BadMessages:
+    """Messages of a conversion that were skipped: not decodable, or malformed."""
+
+    decode_errors: int = 0
+    malformed: int = 0
+    first_malformed: str = ''
+
+
 def collect(recording: Recording, roles: Optional[Mapping[str, str]] = None,
-            fast: bool = True) -> Tuple[Session, Dict[str, str], Dict[str, str], int]:
+            fast: bool = True, bad: Optional[BadMessages] = None
+            ) -> Tuple[Session, Dict[str, str], Dict[str, str], int]:
     """
     Decode the recording's twin topics into a :class:`Session`.
 
+    A message that does not decode, or whose fields do not fit together (a JointState with
+    more positions than names, ...), is skipped, counted in ``bad`` and logged (the first
+    five of each kind).
+
     Returns ``(session, used {topic: role}, skipped {topic: reason}, decode errors)``.
     """
+    bad = bad if bad is not None else BadMessages()
     s = Session()
     used: Dict[str, str] = {}
     skipped: Dict[str, str] = {}
@@ -411,7 +451,6 @@ def collect(recording: Recording, roles: Optional[Mapping[str, str]] = None,
         _LOG.warning('skipping %s: %s', topic, why)
     for topic, typ in ignored.items():
         skipped[topic] = f'not drawn ({typ})'
-    errors = 0
     t_first: Optional[int] = None
     for m in recording.messages(plan.keys()):
         if t_first is None:
@@ -420,16 +459,24 @@ def collect(recording: Recording, roles: Optional[Mapping[str, str]] = None,
         try:
             msg = dec(m.data)
         except Exception as exc:  # noqa: BLE001 - one bad message is skipped
-            errors += 1
-            if errors <= 5:
+            bad.decode_errors += 1
+            if bad.decode_errors <= 5:
                 _LOG.warning('cannot decode a message on %s at %d ns: %s', m.topic,
                              m.log_time_ns, exc)
             continue
-        t = _stamp(msg)
-        if t is None:
-            t = s.clock if s.clock is not None else (m.log_time_ns - t_first) * 1e-9
-        handler(s, msg, t, arg)
-    return s, used, skipped, errors
+        try:
+            t = _stamp(msg)
+            if t is None:
+                t = s.clock if s.clock is not None else (m.log_time_ns - t_first) * 1e-9
+            handler(s, msg, t, arg)
+        except (ValueError, TypeError, AttributeError) as exc:
+            bad.malformed += 1
+            if bad.malformed == 1:
+                bad.first_malformed = f'{m.topic} at log time {m.log_time_ns} ns: {exc}'
+            if bad.malformed <= 5:
+                _LOG.warning('skipping a malformed message on %s at %d ns: %s', m.topic,
+                             m.log_time_ns, exc)
+    return s, used, skipped, bad.decode_errors
 
 
 def layout_from_session(s: Session) -> Optional[CorridorLayout]:
@@ -492,17 +539,27 @@ def mcap_to_rrd(mcap: Union[str, Path], rrd: Union[str, Path], *,
     """
     Convert a recorded session to an ``.rrd`` file with the default blueprint.
 
-    Reads what is readable of a truncated file (``report.source`` says what).
+    Reads what is readable of a truncated file (``report.source`` says what); malformed
+    messages are skipped and counted.  Nothing is written when the file holds no readable
+    message or none on a twin topic (``report.output`` is then None).
 
     Raises
     ------
     NotMcapError
         ``mcap`` is not an MCAP file.
+    OutputPathError
+        ``rrd`` cannot be written, or is ``mcap``.
 
     """
     t0 = time.perf_counter()
+    check_output(rrd, [mcap])
     rec = Recording(mcap)
-    s, used, skipped, errors = collect(rec, roles)
+    bad = BadMessages()
+    s, used, skipped, errors = collect(rec, roles, bad=bad)
+    if not rec.report.messages or not used:
+        return ConversionReport(rec.report, used, skipped, {}, errors,
+                                time.perf_counter() - t0, 1.0, bad.malformed,
+                                bad.first_malformed, None)
     layout = layout_from_session(s)
     w_ref = 0.0
     for key in ('deck_static', 'deck'):
@@ -519,7 +576,7 @@ def mcap_to_rrd(mcap: Union[str, Path], rrd: Union[str, Path], *,
     rows = send_session(sink, s, points_rate_hz)
     sink.close()
     return ConversionReport(rec.report, used, skipped, rows, errors, time.perf_counter() - t0,
-                            exag)
+                            exag, bad.malformed, bad.first_malformed, str(rrd))
 
 
 def axle_history(recording: Recording, topic: str = '/vbi/axles') -> Dict[str, Any]:

@@ -470,7 +470,12 @@ class Rosbag2McapWriter:
     ros_distro : str
         ``ros_distro`` in the rosbag2 metadata.
     custom_data : mapping, optional
-        ``custom_data`` of the rosbag2 metadata (str to str).
+        ``custom_data`` of the rosbag2 metadata (str to str), written when the file is
+        finished.
+    metadata : mapping, optional
+        MCAP metadata records written (and handed to the operating system) when the file
+        opens, ``{name: {key: value}}`` (str to str): what must survive a killed recorder,
+        since :func:`recover` keeps them.
 
     Examples
     --------
@@ -484,7 +489,8 @@ class Rosbag2McapWriter:
                  compression: str = 'zstd', flush_interval_s: float = 1.0,
                  flush_thread: bool = True, fsync: bool = False,
                  resolver: Optional[DefinitionResolver] = None, ros_distro: str = 'jazzy',
-                 custom_data: Optional[Mapping[str, str]] = None) -> None:
+                 custom_data: Optional[Mapping[str, str]] = None,
+                 metadata: Optional[Mapping[str, Mapping[str, str]]] = None) -> None:
         from mcap.writer import CompressionType, Writer
         comp = {'zstd': CompressionType.ZSTD, 'lz4': CompressionType.LZ4,
                 'none': CompressionType.NONE, '': CompressionType.NONE}
@@ -494,6 +500,11 @@ class Rosbag2McapWriter:
             raise McapWriteError(f'flush_interval_s {flush_interval_s!r}: expected >= 0')
         if int(chunk_size) <= 0:
             raise McapWriteError(f'chunk_size {chunk_size!r}: expected > 0')
+        records = {str(name): {str(k): str(v) for k, v in dict(rec).items()}
+                   for name, rec in (metadata or {}).items()}
+        if 'rosbag2' in records:
+            raise McapWriteError("metadata record 'rosbag2' is written at close "
+                                 '(give custom_data)')
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.flush_interval_s = float(flush_interval_s)
@@ -509,7 +520,11 @@ class Rosbag2McapWriter:
         self._writer = Writer(self._stream, chunk_size=int(chunk_size),
                               compression=comp[compression])
         self._writer.start(profile='ros2', library=_library_id())
+        for name, rec in records.items():
+            self._writer.add_metadata(name, rec)
         self._stream.flush()
+        if self._fsync:
+            os.fsync(self._stream.fileno())
         self._topics: Dict[str, TopicInfo] = {}
         self._schemas: Dict[Tuple[str, str], int] = {}
         self._seq: Dict[int, int] = {}
@@ -1212,21 +1227,32 @@ def recover(broken: PathLike, fixed: PathLike, *, chunk_size: int = DEFAULT_CHUN
     Rewrite every readable message of a (truncated, damaged or finished) MCAP file.
 
     The output is a finished file in rosbag2's layout with the original schemas, channel
-    metadata, times and bytes, in log-time order, and a ``rosbag2`` metadata record for what was
-    recovered.
+    metadata, times and bytes, in log-time order, the source's metadata records (other than
+    ``rosbag2``) and a ``rosbag2`` metadata record for what was recovered.  A topic whose
+    schema is lost (no readable schema record) is left out, with a warning.
 
     Raises
     ------
     NotMcapError
         ``broken`` is not an MCAP file.
-    McapError
-        ``fixed`` is the same file as ``broken``.
+    McapWriteError
+        ``fixed`` is the same file as ``broken`` (``cannot write FIXED: it is the input file
+        BROKEN``), or writing it fails (``cannot write FIXED: REASON``).
 
     """
+    from vbi_twin.io.outputs import same_file
     src, dst = Path(broken), Path(fixed)
-    if dst.exists() and src.resolve() == dst.resolve():
-        raise McapError(f'recover: the output {dst} must differ from the input')
+    if same_file(src, dst):
+        raise McapWriteError(f'cannot write {dst}: it is the input file {src}')
     rec = Recording(src)
+    try:
+        return _rewrite(rec, src, dst, chunk_size, compression)
+    except OSError as exc:
+        raise McapWriteError(f'cannot write {dst}: {exc.strerror or exc}') from None
+
+
+def _rewrite(rec: 'Recording', src: Path, dst: Path, chunk_size: int,
+             compression: str) -> 'RecoveryReport':
     distro = 'jazzy'
     custom: Dict[str, str] = {}
     meta = rec.rosbag2_metadata()
@@ -1234,17 +1260,24 @@ def recover(broken: PathLike, fixed: PathLike, *, chunk_size: int = DEFAULT_CHUN
         distro = str(meta.get('ros_distro') or distro)
         custom = {str(k): str(v) for k, v in (meta.get('custom_data') or {}).items()}
     custom['recovered_from'] = src.name
+    records = {name: rec_md for name, rec_md in rec.report.metadata.items()
+               if name != 'rosbag2'}
     with Rosbag2McapWriter(dst, chunk_size=chunk_size, compression=compression,
                            flush_thread=False, flush_interval_s=3600.0, ros_distro=distro,
-                           custom_data=custom) as out:
+                           custom_data=custom, metadata=records) as out:
         for info in rec.topics.values():
-            out.add_topic(info.name, info.type, info.offered_qos_profiles,
-                          definition=info.definition, type_hash=info.type_hash,
-                          schema_encoding=info.schema_encoding or 'ros2msg')
+            try:
+                out.add_topic(info.name, info.type, info.offered_qos_profiles,
+                              definition=info.definition, type_hash=info.type_hash,
+                              schema_encoding=info.schema_encoding or 'ros2msg')
+            except McapWriteError as exc:   # a channel whose schema was lost
+                _LOG.warning('%s: %s is not recovered: %s', src, info.name, exc)
         n = 0
+        kept = out.topics
         for m in rec.messages():
-            out.write(m.topic, m.data, m.log_time_ns, m.publish_time_ns)
-            n += 1
+            if m.topic in kept:
+                out.write(m.topic, m.data, m.log_time_ns, m.publish_time_ns)
+                n += 1
         counts = {name: t.message_count for name, t in out.topics.items()}
     return RecoveryReport(rec.report, str(dst), n, counts)
 

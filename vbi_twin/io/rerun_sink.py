@@ -274,10 +274,23 @@ class RerunSink:
         return make_blueprint(self.layout, self.exaggeration, self.w_ref)
 
     def save(self, path: Union[str, Path]) -> None:
-        """Stream everything logged from now on into an ``.rrd`` file (with the blueprint)."""
-        p = Path(path)
-        p.parent.mkdir(parents=True, exist_ok=True)
-        self.rec.save(str(p), default_blueprint=self.blueprint())
+        """
+        Stream everything logged from now on into an ``.rrd`` file (with the blueprint).
+
+        Raises
+        ------
+        OutputPathError
+            ``path`` is a directory or cannot be written.
+        RerunSinkError
+            rerun cannot create the file.
+
+        """
+        from vbi_twin.io.outputs import check_output
+        p = check_output(path)
+        try:
+            self.rec.save(str(p), default_blueprint=self.blueprint())
+        except RuntimeError as exc:
+            raise RerunSinkError(f'cannot write {p}: {exc}') from None
 
     def connect(self, url: Optional[str] = None) -> None:
         """Stream to a viewer or server at ``url`` (default: 127.0.0.1, port 9876)."""

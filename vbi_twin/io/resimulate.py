@@ -50,6 +50,7 @@ from vbi_twin.core.config import AxleConfig, VbiConfig, VehicleConfig
 from vbi_twin.core.errors import VbiError
 from vbi_twin.io.config import apply_overrides, dump_yaml, from_dict, load_config, to_dict
 from vbi_twin.io.mcap_rosbag2 import QosProfile, Recording, Rosbag2McapWriter, cdr_encoder
+from vbi_twin.io.outputs import check_output
 
 _LOG = logging.getLogger(__name__)
 
@@ -625,11 +626,15 @@ def resimulate(path: Union[str, Path], *, config: Optional[VbiConfig] = None,
         No usable truck input.
     ConfigError
         Bad overrides.
+    OutputPathError
+        ``record`` cannot be written or is the input file.
 
     """
     from vbi_twin.core.model import build_model
     from vbi_twin.core.simulate import simulate
     t_wall = time.perf_counter()
+    if record is not None:
+        check_output(record, [path])
     rec = recording if recording is not None else Recording(path)
     stored, where = stored_config(rec)
     if config is not None:
@@ -772,7 +777,8 @@ def write_twin_session(path: Union[str, Path], model: Any, result: Any, *,
     shape_period, slow_period : float
         Sim seconds between shape and between truck-state / running 1+IM messages.
     custom_data : dict, optional
-        rosbag2 ``custom_data`` (e.g. the configuration under :data:`CONFIG_KEY`).
+        rosbag2 ``custom_data`` (e.g. the configuration under :data:`CONFIG_KEY`, which is
+        also written when the file opens, as the metadata record :data:`METADATA_NAME`).
 
     Returns
     -------
@@ -807,8 +813,10 @@ def write_twin_session(path: Union[str, Path], model: Any, result: Any, *,
     running = running_impact_factor(result.deck_mid, result.deck_mid_static)
     cs = CoupledStepper(model)
     frame = 'road'
+    custom = dict(custom_data or {})
+    records = {METADATA_NAME: {'config': custom[CONFIG_KEY]}} if custom.get(CONFIG_KEY) else {}
     writer = Rosbag2McapWriter(path, flush_thread=False, flush_interval_s=3600.0,
-                               custom_data=custom_data or {})
+                               custom_data=custom, metadata=records)
     with writer as w:
         for name, (typ, kind) in topics.items():
             offered = source.topics[name].offered_qos_profiles if (

@@ -175,20 +175,24 @@ def mcap_sink(node: Any, arg: str) -> TopicRecorder:
     """
     Monitor sink ``mcap:PATH``: record the twin topics of the graph to ``PATH``.
 
-    The node's configuration (``node.cfg``, if it has one) is stored as params-file YAML in
-    the rosbag2 metadata ``custom_data`` (key ``vbi_twin.config``), where ``vbi-twin replay
-    --resimulate`` finds it.
+    The node's configuration (``node.cfg``, if it has one) is stored as params-file YAML
+    twice, where ``vbi-twin replay --resimulate`` finds it: in an MCAP metadata record
+    ``vbi_twin`` (key ``config``) written when the file opens (so that a recording recovered
+    after a crash keeps it), and in the rosbag2 metadata ``custom_data`` (key
+    ``vbi_twin.config``) written when it is finished.
     """
     if not arg:
         from vbi_twin.core.errors import ConfigError
         raise ConfigError('sinks', 'mcap:', "'mcap:PATH.mcap'")
-    custom = {}
+    custom, records = {}, {}
     cfg = getattr(node, 'cfg', None)
     if cfg is not None:
         from vbi_twin.io.config import dump_yaml
-        from vbi_twin.io.resimulate import CONFIG_KEY
-        custom[CONFIG_KEY] = dump_yaml(cfg)
-    return TopicRecorder(node, arg, custom_data=custom)
+        from vbi_twin.io.resimulate import CONFIG_KEY, METADATA_NAME
+        text = dump_yaml(cfg)
+        custom[CONFIG_KEY] = text
+        records[METADATA_NAME] = {'config': text}
+    return TopicRecorder(node, arg, custom_data=custom, metadata=records)
 
 
 def _parse_rerun(arg: str) -> Dict[str, Any]:
