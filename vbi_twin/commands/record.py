@@ -3,8 +3,8 @@ Recording subcommands: ``recover``, ``to-rrd``, ``view``, ``mcap-info``.
 
 Exit codes: 0 success, 1 nothing readable or a failed run, 2 bad input (a file that is not
 MCAP, a missing file, bad arguments, an output path that is a directory, cannot be written or
-is the input file; output paths are checked before anything is read).  A truncated or damaged recording is not an error: the
-commands say what is readable and work on that.
+is the input file; output paths are checked before anything is read).  A truncated or
+damaged recording is not an error: the commands say what is readable and work on that.
 """
 
 from __future__ import annotations

@@ -24,7 +24,7 @@ class OutputPathError(VbiError, ValueError):
 
 def same_file(a: PathLike, b: PathLike) -> bool:
     """
-    True if ``a`` and ``b`` name the same file.
+    Tell whether ``a`` and ``b`` name the same file.
 
     Resolved paths are compared (relative paths, ``..`` and symbolic links); when both exist,
     :func:`os.path.samefile` also catches hard links and other aliases.
