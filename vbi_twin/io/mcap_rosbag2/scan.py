@@ -4,7 +4,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 import logging
+import os
 from pathlib import Path
+import re
+import struct
 from typing import Any, Dict, Iterator, List, Optional, Tuple
 import zlib
 
@@ -19,8 +22,9 @@ class ScanReport:
     What a tolerant read of an MCAP file found.
 
     ``complete`` is True for a finished file whose every record and chunk was read; otherwise
-    ``problem`` says what stopped the read or was skipped and ``readable_bytes`` how far the
-    data was good.
+    ``problem`` says what stopped the read or was skipped (the first problem; ``problems``
+    lists them all), ``readable_bytes`` how far the data was good, ``damaged_bytes`` how many
+    bytes were skipped to reach a readable record again.
     """
 
     path: str
@@ -37,6 +41,8 @@ class ScanReport:
     metadata: Dict[str, Dict[str, str]] = field(default_factory=dict)
     t_first_ns: Optional[int] = None
     t_last_ns: Optional[int] = None
+    damaged_bytes: int = 0
+    problems: List[str] = field(default_factory=list)
 
     def describe(self) -> str:
         """One paragraph for users: what is readable and what is not."""
@@ -49,7 +55,9 @@ class ScanReport:
             return head + '; the file is complete'
         return (head + f'; NOT complete: {self.problem}; good data ends at byte '
                 f'{self.readable_bytes} of {self.size_bytes}'
-                + (f'; {self.bad_chunks} damaged chunks skipped' if self.bad_chunks else ''))
+                + (f'; {self.bad_chunks} damaged chunks skipped' if self.bad_chunks else '')
+                + (f'; {self.damaged_bytes} damaged bytes skipped' if self.damaged_bytes
+                   else ''))
 
 
 def check_mcap(path: PathLike) -> None:
@@ -71,89 +79,183 @@ def check_mcap(path: PathLike) -> None:
                            f'bytes; first bytes {head[:8]!r})')
 
 
+#: Opcodes of MCAP v0 (0x01 header .. 0x0F data end); 0x80-0xFF are for private records.
+_KNOWN_OPCODES = frozenset(range(0x01, 0x10))
+_OP_CHUNK = 0x06
+_OP_METADATA = 0x0C
+#: Bytes that can start a record a resynchronizing scan looks for: a chunk or a metadata record.
+_RESYNC_START = re.compile(rb'[\x06\x0c]')
+_COMPRESSIONS = (b'', b'zstd', b'lz4')
+#: Largest uncompressed chunk read (bytes): a larger size field is damage, not data.
+_MAX_CHUNK_BYTES = 1 << 30
+
+
+def _plausible(buf: Any, pos: int, size: int) -> bool:
+    """
+    Tell whether a chunk or a metadata record whose fields fit together starts at ``pos``.
+
+    A chunk: its records length plus its header (times, sizes, CRC, a known compression name)
+    is the record length.  A metadata record: a UTF-8 name, and name plus map are the record
+    length.  (The CRC of a chunk is checked when it is decompressed.)
+    """
+    if pos + 9 > size:
+        return False
+    op = buf[pos]
+    (length,) = struct.unpack_from('<Q', buf, pos + 1)
+    body = pos + 9
+    if length > size - body:
+        return False
+    try:
+        if op == _OP_CHUNK:
+            if length < 40:
+                return False
+            t0, t1, _, _, clen = struct.unpack_from('<QQQII', buf, body)
+            if t0 > t1 or clen > 4 or buf[body + 32:body + 32 + clen] not in _COMPRESSIONS:
+                return False
+            (rlen,) = struct.unpack_from('<Q', buf, body + 32 + clen)
+            return 40 + clen + rlen == length
+        if op == _OP_METADATA:
+            (nlen,) = struct.unpack_from('<I', buf, body)
+            if 8 + nlen > length:
+                return False
+            bytes(buf[body + 4:body + 4 + nlen]).decode('utf-8')
+            (mlen,) = struct.unpack_from('<I', buf, body + 4 + nlen)
+            return 8 + nlen + mlen == length
+    except (struct.error, UnicodeDecodeError):
+        return False
+    return False
+
+
+def _resync(buf: Any, start: int, size: int) -> Optional[int]:
+    """Offset of the first plausible chunk or metadata record at or after ``start``, or None."""
+    for m in _RESYNC_START.finditer(buf, start):
+        if _plausible(buf, m.start(), size):
+            return m.start()
+    return None
+
+
+def _note(rep: ScanReport, text: str) -> None:
+    """Record one problem of the scan (the first is ``problem``; later ones are counted)."""
+    rep.problems.append(text)
+    rep.problem = rep.problems[0] + (f' (and {len(rep.problems) - 1} more problems)'
+                                     if len(rep.problems) > 1 else '')
+
+
 def _records(path: Path, rep: ScanReport) -> Iterator[Tuple[str, Any]]:
     """
     Read an MCAP file sequentially and tolerantly; yield its schemas, channels and messages.
 
     Yields ``('schema', Schema)``, ``('channel', Channel)`` and ``('message', (channel_id,
-    sequence, log_time, publish_time, data))`` in file order; fills ``rep`` (problem, chunks,
-    damaged chunks, readable bytes, header, metadata records, complete).
+    sequence, log_time, publish_time, data))`` in file order; fills ``rep`` (problems, chunks,
+    damaged chunks, readable and damaged bytes, header, metadata records, complete).
+
+    Where a record cannot be read (a cut or damaged record header, a record whose fields do
+    not fit together, an unknown opcode below 0x80), the scan looks for the next plausible
+    chunk or metadata record (:func:`_plausible`) and goes on there; the bytes in between
+    are counted in ``rep.damaged_bytes``.  A chunk that is well formed but fails its CRC or
+    does not decompress is skipped whole (``rep.bad_chunks``).
     """
     from io import BytesIO
-    import struct
+    import mmap
 
     from mcap.data_stream import ReadDataStream
     from mcap.opcode import Opcode
     from mcap.records import Channel, DataEnd, Header, Message, Metadata, Schema
 
-    size = rep.size_bytes
+    kinds = {Opcode.MESSAGE: 'message', Opcode.SCHEMA: 'schema', Opcode.CHANNEL: 'channel'}
     with open(path, 'rb') as f:
-        f.seek(len(MCAP_MAGIC))
-        pos = len(MCAP_MAGIC)
-        rep.readable_bytes = pos
-        while True:
-            head = f.read(9)
-            if len(head) < 9:
-                rep.problem = ('the file ends before its footer' if not head else
-                               f'the file ends inside a record header at byte {pos}')
-                break
-            opcode, length = struct.unpack('<BQ', head)
-            if length > size - pos - 9:
-                rep.problem = (f'the file ends inside a record at byte {pos} '
-                               f'({size - pos - 9} of {length} bytes present)')
-                break
-            body = f.read(length)
-            stream = ReadDataStream(BytesIO(body))
-            out: List[Tuple[str, Any]] = []
-            try:
-                if opcode == Opcode.CHUNK:
-                    try:
-                        inner = _chunk_records(body)
-                    except Exception as exc:  # noqa: BLE001 - any damage in one chunk
-                        rep.bad_chunks += 1
-                        rep.problem = f'a damaged chunk at byte {pos} was skipped ({exc})'
-                        _LOG.warning('%s: skipping the damaged chunk at byte %d: %s', path,
-                                     pos, exc)
-                        inner = []
-                    else:
-                        rep.chunks += 1
-                    kinds = {Opcode.MESSAGE: 'message', Opcode.SCHEMA: 'schema',
-                             Opcode.CHANNEL: 'channel'}
-                    out = [(kinds[k], r) for k, r in inner]
-                elif opcode == Opcode.MESSAGE:
-                    m = Message.read(stream, length)
-                    out = [('message', (m.channel_id, m.sequence, m.log_time, m.publish_time,
-                                        m.data))]
-                elif opcode == Opcode.SCHEMA:
-                    out = [('schema', Schema.read(stream))]
-                elif opcode == Opcode.CHANNEL:
-                    out = [('channel', Channel.read(stream))]
-                elif opcode == Opcode.HEADER:
-                    h = Header.read(stream)
-                    rep.profile, rep.library = h.profile, h.library
-                elif opcode == Opcode.METADATA:
-                    md = Metadata.read(stream)
-                    rep.metadata[md.name] = dict(md.metadata)
-                elif opcode == Opcode.DATA_END:
-                    DataEnd.read(stream)
-                    rep.finished = True
-            except (ValueError, struct.error, UnicodeDecodeError, EOFError) as exc:
-                rep.problem = f'a corrupt record (opcode {opcode}) at byte {pos} ({exc})'
-                break
-            except Exception as exc:  # noqa: BLE001 - mcap's EndOfFile inside a record
-                rep.problem = f'a corrupt record (opcode {opcode}) at byte {pos} ({exc})'
-                break
-            yield from out
-            pos += 9 + length
+        size = min(rep.size_bytes, os.fstat(f.fileno()).st_size)
+        if size <= len(MCAP_MAGIC):
+            _note(rep, 'the file ends before its footer')
+            rep.readable_bytes = size
+            rep.complete = False
+            return
+        with mmap.mmap(f.fileno(), size, access=mmap.ACCESS_READ) as buf:
+            pos = len(MCAP_MAGIC)
             rep.readable_bytes = pos
-            if opcode == Opcode.FOOTER:
-                if f.read(len(MCAP_MAGIC)) != MCAP_MAGIC:
-                    rep.problem = 'the closing magic after the footer is missing'
-                else:
-                    rep.readable_bytes = size
-                break
+
+            def skip(at: int, what: str) -> Optional[int]:
+                nxt = _resync(buf, at + 1, size)
+                if nxt is None:
+                    _note(rep, what)
+                    return None
+                _note(rep, f'{what}: {nxt - at} bytes skipped to the next readable record '
+                           f'at byte {nxt}')
+                _LOG.warning('%s: %s; skipping %d bytes to byte %d', path, what, nxt - at,
+                             nxt)
+                rep.damaged_bytes += nxt - at
+                return nxt
+
+            while True:
+                if pos + 9 > size:
+                    _note(rep, 'the file ends before its footer' if pos == size else
+                          f'the file ends inside a record header at byte {pos}')
+                    break
+                opcode, length = struct.unpack_from('<BQ', buf, pos)
+                nxt: Optional[int] = -1
+                if length > size - pos - 9:
+                    nxt = skip(pos, f'the file ends inside a record at byte {pos} '
+                                    f'({size - pos - 9} of {length} bytes present)')
+                elif opcode < 0x80 and opcode not in _KNOWN_OPCODES:
+                    nxt = skip(pos, f'an unreadable record (opcode {opcode}) at byte {pos}')
+                elif opcode == _OP_CHUNK and not _plausible(buf, pos, size):
+                    nxt = skip(pos, f'a malformed chunk at byte {pos}')
+                if nxt is None:
+                    break
+                if nxt >= 0:
+                    pos = nxt
+                    continue
+                body = bytes(buf[pos + 9:pos + 9 + length])
+                stream = ReadDataStream(BytesIO(body))
+                out: List[Tuple[str, Any]] = []
+                try:
+                    if opcode == Opcode.CHUNK:
+                        try:
+                            inner = _chunk_records(body)
+                        except Exception as exc:  # noqa: BLE001 - any damage in one chunk
+                            rep.bad_chunks += 1
+                            _note(rep, f'a damaged chunk at byte {pos} was skipped ({exc})')
+                            _LOG.warning('%s: skipping the damaged chunk at byte %d: %s',
+                                         path, pos, exc)
+                            inner = []
+                        else:
+                            rep.chunks += 1
+                        out = [(kinds[k], r) for k, r in inner]
+                    elif opcode == Opcode.MESSAGE:
+                        m = Message.read(stream, length)
+                        out = [('message', (m.channel_id, m.sequence, m.log_time,
+                                            m.publish_time, m.data))]
+                    elif opcode == Opcode.SCHEMA:
+                        out = [('schema', Schema.read(stream))]
+                    elif opcode == Opcode.CHANNEL:
+                        out = [('channel', Channel.read(stream))]
+                    elif opcode == Opcode.HEADER:
+                        h = Header.read(stream)
+                        rep.profile, rep.library = h.profile, h.library
+                    elif opcode == Opcode.METADATA:
+                        md = Metadata.read(stream)
+                        rep.metadata[md.name] = dict(md.metadata)
+                    elif opcode == Opcode.DATA_END:
+                        DataEnd.read(stream)
+                        rep.finished = True
+                except Exception as exc:  # noqa: BLE001 - mcap's errors inside a record
+                    nxt = skip(pos, f'a corrupt record (opcode {opcode}) at byte {pos} '
+                                    f'({exc or type(exc).__name__})')
+                    if nxt is None:
+                        break
+                    pos = nxt
+                    continue
+                yield from out
+                pos += 9 + length
+                rep.readable_bytes = pos
+                if opcode == Opcode.FOOTER:
+                    if buf[pos:pos + len(MCAP_MAGIC)] != MCAP_MAGIC:
+                        _note(rep, 'the closing magic after the footer is missing')
+                    else:
+                        rep.readable_bytes = size
+                    break
     if rep.problem is None and not rep.finished:
-        rep.problem = 'no data-end record: the writer did not finish the file'
+        _note(rep, 'no data-end record: the writer did not finish the file')
     rep.complete = rep.problem is None and rep.finished
 
 
@@ -165,7 +267,6 @@ def _chunk_records(body: bytes) -> List[Tuple[int, Any]]:
     data)`` tuples, schemas and channels as ``mcap.records`` objects.  Raises ValueError (or the
     decompressor's error) for a chunk that is cut, fails its CRC or does not decompress.
     """
-    import struct
     from io import BytesIO
 
     from mcap.data_stream import ReadDataStream
@@ -173,6 +274,8 @@ def _chunk_records(body: bytes) -> List[Tuple[int, Any]]:
     from mcap.records import Channel, Schema
 
     _, _, usize, crc, clen = struct.unpack_from('<QQQII', body, 0)
+    if usize > _MAX_CHUNK_BYTES:
+        raise ValueError(f'implausible uncompressed chunk size {usize} bytes')
     off = 32 + clen
     comp = body[32:off].decode('utf-8')
     (rlen,) = struct.unpack_from('<Q', body, off)
