@@ -41,7 +41,7 @@ def small():
 
 @pytest.fixture(scope='module')
 def twin(tmp_path_factory):
-    """A session in the nodes' topics with the configuration stored; (path, cfg, messages)."""
+    """Write a session in the nodes' topics, configuration stored; (path, cfg, messages)."""
     d = tmp_path_factory.mktemp('faults')
     cfg = small()
     model = build_model(cfg)
