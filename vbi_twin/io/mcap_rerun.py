@@ -99,9 +99,15 @@ def topic_role(topic: str, extra: Optional[Mapping[str, str]] = None
 # --------------------------------------------------------------------------------------------
 # Fast CDR decoders of the per-step types (little-endian CDR, ROS 2's default); anything else
 # is decoded from its recorded schema by mcap_ros2.  Checked against mcap_ros2 in the tests.
+# Bytes that are not such a message raise ValueError (UnicodeDecodeError for a bad string).
 # --------------------------------------------------------------------------------------------
 
-_unpack = struct.unpack_from
+def _unpack(fmt: str, b: bytes, off: int) -> Tuple[Any, ...]:
+    """``struct.unpack_from`` that raises ValueError when the bytes end early."""
+    try:
+        return struct.unpack_from(fmt, b, off)
+    except struct.error as exc:
+        raise ValueError(f'CDR bytes end early ({exc})') from None
 
 
 class _Msg:

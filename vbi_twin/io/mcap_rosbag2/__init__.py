@@ -15,7 +15,11 @@ library like one recorded by ``ros2 bag record -s mcap``:
 - messages as CDR bytes, log time = receive time, publish time = send time (ns);
 - at the end a metadata record ``rosbag2`` with the key ``serialized_metadata``: the content of
   rosbag2's ``metadata.yaml`` (without its top-level ``rosbag2_bagfile_information`` key);
-- zstd-compressed chunks with message indexes, and a summary section with statistics.
+- MCAP metadata records given to the writer (``metadata=``), right after the header: what
+  must survive a killed recorder (the twin's configuration, record ``vbi_twin``, key
+  ``config``);
+- zstd-compressed chunks (each with the CRC-32 of its records) with message indexes, a
+  data-section CRC in the data-end record, and a summary section with statistics.
 
 Crash safety
 ------------
@@ -35,6 +39,16 @@ besides the size limit ``chunk_size``.  After a SIGKILL, at most the messages of
 the disk (power loss); it is off by default because a killed process does not need it.  A clean
 stop (leaving the ``with`` block, :meth:`Rosbag2McapWriter.close`, which the owner calls from
 its SIGINT/SIGTERM handling) always finishes the file with its summary.
+
+Reading damaged files
+---------------------
+The reader (:class:`Recording`, :func:`stream_messages`, :func:`recover`) reads records in
+file order.  A chunk that fails its CRC or does not decompress is skipped whole; where a record
+cannot be read at all (a damaged header after the magic, a cut or overwritten record), the
+reader skips ahead to the next chunk or metadata record whose fields fit together and goes on
+there.  :class:`ScanReport` says what was skipped (``problem``, ``problems``, ``bad_chunks``,
+``damaged_bytes``); a file is ``complete`` only when nothing was, and its data-section CRC (when
+written) matches.
 
 Messages are stored as given: raw CDR bytes from a ``raw=True`` rclpy subscription (what rosbag2
 stores), or bytes from :func:`cdr_encoder` (``mcap_ros2``'s serializer, for tools and tests

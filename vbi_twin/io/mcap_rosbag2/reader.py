@@ -141,9 +141,21 @@ class Recording:
         return self.report.complete
 
     def rosbag2_metadata(self) -> Optional[Dict[str, Any]]:
-        """Return the parsed ``serialized_metadata`` of the ``rosbag2`` record, or None."""
+        """
+        Return the parsed ``serialized_metadata`` of the ``rosbag2`` record, or None.
+
+        None also for a record that is not a YAML mapping (damaged; logged as a warning).
+        """
         text = self.report.metadata.get('rosbag2', {}).get('serialized_metadata')
-        return yaml.safe_load(text) if text else None
+        if not text:
+            return None
+        try:
+            doc = yaml.safe_load(text)
+        except yaml.YAMLError as exc:
+            _LOG.warning('%s: the rosbag2 metadata cannot be read (%s); ignored', self.path,
+                         str(exc).splitlines()[0] if str(exc) else type(exc).__name__)
+            return None
+        return doc if isinstance(doc, dict) else None
 
     def messages(self, topics: Optional[Iterable[str]] = None, time_order: bool = True
                  ) -> Iterator[RecordedMessage]:

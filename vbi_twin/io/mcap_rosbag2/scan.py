@@ -79,10 +79,17 @@ def check_mcap(path: PathLike) -> None:
                            f'bytes; first bytes {head[:8]!r})')
 
 
-#: Opcodes of MCAP v0 (0x01 header .. 0x0F data end); 0x80-0xFF are for private records.
-_KNOWN_OPCODES = frozenset(range(0x01, 0x10))
+#: Opcodes 0x80-0xFF are for private records (skipped); 0x01-0x0F are MCAP's.
+_OP_HEADER = 0x01
+_OP_FOOTER = 0x02
 _OP_CHUNK = 0x06
 _OP_METADATA = 0x0C
+#: Records of the data section (before data end) and of the summary section (after it):
+#: header, schema, channel, message, chunk, message index, attachment, metadata, data end;
+#: schema, channel, chunk index, attachment index, statistics, metadata index, summary
+#: offset, footer.  A record of the other section is damage.
+_DATA_OPCODES = frozenset((0x01, 0x03, 0x04, 0x05, 0x06, 0x07, 0x09, 0x0C, 0x0F))
+_SUMMARY_OPCODES = frozenset((0x02, 0x03, 0x04, 0x08, 0x0A, 0x0B, 0x0D, 0x0E))
 #: Bytes that can start a record a resynchronizing scan looks for: a chunk or a metadata record.
 _RESYNC_START = re.compile(rb'[\x06\x0c]')
 _COMPRESSIONS = (b'', b'zstd', b'lz4')
@@ -134,6 +141,23 @@ def _resync(buf: Any, start: int, size: int) -> Optional[int]:
     return None
 
 
+def _in_place(opcode: int, pos: int, length: int, size: int, finished: bool) -> bool:
+    """Tell whether a record of ``opcode`` may stand at ``pos`` (one of the MCAP layout)."""
+    if opcode == _OP_HEADER:
+        return pos == len(MCAP_MAGIC)
+    if opcode == _OP_FOOTER:
+        return length == 20 and pos + 9 + 20 + len(MCAP_MAGIC) == size
+    return opcode in (_SUMMARY_OPCODES if finished else _DATA_OPCODES)
+
+
+def _crc(buf: Any, end: int) -> int:
+    """CRC-32 of ``buf[:end]``, read in pieces of 16 MiB."""
+    crc, step = 0, 1 << 24
+    for i in range(0, end, step):
+        crc = zlib.crc32(buf[i:min(end, i + step)], crc)
+    return crc & 0xFFFFFFFF
+
+
 def _note(rep: ScanReport, text: str) -> None:
     """Record one problem of the scan (the first is ``problem``; later ones are counted)."""
     rep.problems.append(text)
@@ -150,7 +174,9 @@ def _records(path: Path, rep: ScanReport) -> Iterator[Tuple[str, Any]]:
     damaged chunks, readable and damaged bytes, header, metadata records, complete).
 
     Where a record cannot be read (a cut or damaged record header, a record whose fields do
-    not fit together, an unknown opcode below 0x80), the scan looks for the next plausible
+    not fit together, an opcode below 0x80 that is not MCAP's or not in its place: a header
+    after the magic only, data records before the data end, summary records after it, a
+    footer of 20 bytes at the end only), the scan looks for the next plausible
     chunk or metadata record (:func:`_plausible`) and goes on there; the bytes in between
     are counted in ``rep.damaged_bytes``.  A chunk that is well formed but fails its CRC or
     does not decompress is skipped whole (``rep.bad_chunks``).
@@ -196,7 +222,8 @@ def _records(path: Path, rep: ScanReport) -> Iterator[Tuple[str, Any]]:
                 if length > size - pos - 9:
                     nxt = skip(pos, f'the file ends inside a record at byte {pos} '
                                     f'({size - pos - 9} of {length} bytes present)')
-                elif opcode < 0x80 and opcode not in _KNOWN_OPCODES:
+                elif opcode < 0x80 and not _in_place(opcode, pos, length, size,
+                                                     rep.finished):
                     nxt = skip(pos, f'an unreadable record (opcode {opcode}) at byte {pos}')
                 elif opcode == _OP_CHUNK and not _plausible(buf, pos, size):
                     nxt = skip(pos, f'a malformed chunk at byte {pos}')
@@ -236,8 +263,11 @@ def _records(path: Path, rep: ScanReport) -> Iterator[Tuple[str, Any]]:
                         md = Metadata.read(stream)
                         rep.metadata[md.name] = dict(md.metadata)
                     elif opcode == Opcode.DATA_END:
-                        DataEnd.read(stream)
+                        crc = DataEnd.read(stream).data_section_crc
                         rep.finished = True
+                        if crc and rep.problem is None and _crc(buf, pos) != crc:
+                            _note(rep, 'the data section fails its CRC (a record was changed '
+                                       'after it was written)')
                 except Exception as exc:  # noqa: BLE001 - mcap's errors inside a record
                     nxt = skip(pos, f'a corrupt record (opcode {opcode}) at byte {pos} '
                                     f'({exc or type(exc).__name__})')

@@ -123,7 +123,7 @@ class Rosbag2McapWriter:
         self._deferred: Optional[Callable[[], None]] = None
         self._stream = open(self.path, 'wb')
         self._writer = Writer(self._stream, chunk_size=int(chunk_size),
-                              compression=comp[compression])
+                              compression=comp[compression], enable_data_crcs=True)
         self._writer.start(profile='ros2', library=_library_id())
         for name, rec in records.items():
             self._writer.add_metadata(name, rec)
