@@ -82,7 +82,7 @@ float64s = st.fixed_dictionaries({'data': f64})
 
 @st.composite
 def damaged(draw, data):
-    """``data`` cut, with bytes changed, or with a window overwritten (at least one change)."""
+    """Draw ``data`` cut, with bytes changed or with a window overwritten (one change or more)."""
     n = len(data)
     kind = draw(st.sampled_from(['cut', 'change', 'window']))
     if kind == 'cut':
@@ -190,8 +190,8 @@ def test_fast_decoders_raise_only_value_error(case):
         return
     if typ == JS:   # what decodes is a JointState: names and three float arrays
         assert all(isinstance(n, str) for n in msg.name)
-        assert all(getattr(msg, f).dtype == np.float64 for f in ('position', 'velocity',
-                                                                  'effort'))
+        fields = ('position', 'velocity', 'effort')
+        assert all(getattr(msg, f).dtype == np.float64 for f in fields)
     elif typ == POLY:
         assert msg.xyz.ndim == 2 and msg.xyz.shape[1] == 3
 
