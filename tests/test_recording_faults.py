@@ -321,3 +321,24 @@ def test_damage_between_chunks_is_skipped_and_counted(twin, tmp_path):
     assert 0 < got.report.messages < rec.report.messages
     assert got.report.chunks == rec.report.chunks - 1
     assert got.report.damaged_bytes > 0 and 'skipped' in got.report.problem
+
+
+def test_a_damaged_first_chunk_hides_no_channel_of_the_later_ones(twin, tmp_path):
+    path, cfg, n = twin
+    rec = Recording(path)
+    data = bytearray(path.read_bytes())
+    from vbi_twin.io.mcap_rosbag2.scan import _resync
+    pos = 8
+    while data[pos] != 0x06:
+        pos = _resync(data, pos + 1, len(data))
+    data[pos + 60:pos + 70] = bytes(10)   # compressed records of the first chunk
+    broken = tmp_path / 'first.mcap'
+    broken.write_bytes(bytes(data))
+    got = Recording(broken)
+    assert got.report.bad_chunks == 1 and not got.complete
+    assert set(got.topics) == set(rec.topics)
+    first_chunk = {m.log_time_ns for m in rec.messages()} - {
+        m.log_time_ns for m in got.messages()}
+    assert first_chunk and 0 < got.report.messages < rec.report.messages
+    fixed = tmp_path / 'first_fixed.mcap'
+    assert recover(broken, fixed).messages == got.report.messages

@@ -150,6 +150,45 @@ def _in_place(opcode: int, pos: int, length: int, size: int, finished: bool) -> 
     return opcode in (_SUMMARY_OPCODES if finished else _DATA_OPCODES)
 
 
+def _summary_records(buf: Any, size: int) -> List[Tuple[str, Any]]:
+    """
+    Schemas and channels of the summary section, if the footer and the summary CRC are intact.
+
+    Returns ``[('schema', Schema), ('channel', Channel), ...]``, or ``[]`` for a file without
+    a readable summary (cut, unfinished, damaged footer or summary).
+    """
+    from io import BytesIO
+
+    from mcap.data_stream import ReadDataStream
+    from mcap.records import Channel, Schema
+
+    foot = size - len(MCAP_MAGIC) - 29
+    if foot < len(MCAP_MAGIC) or buf[size - len(MCAP_MAGIC):size] != MCAP_MAGIC:
+        return []
+    opcode, length = struct.unpack_from('<BQ', buf, foot)
+    if opcode != _OP_FOOTER or length != 20:
+        return []
+    start, _, crc = struct.unpack_from('<QQI', buf, foot + 9)
+    if not crc or not len(MCAP_MAGIC) < start <= foot:
+        return []      # no summary, or no CRC to trust it by
+    if zlib.crc32(buf[start:foot + 9 + 16]) & 0xFFFFFFFF != crc:
+        return []
+    out: List[Tuple[str, Any]] = []
+    pos = start
+    try:
+        while pos + 9 <= foot:
+            op, ln = struct.unpack_from('<BQ', buf, pos)
+            body = bytes(buf[pos + 9:pos + 9 + ln])
+            if op == 0x03:
+                out.append(('schema', Schema.read(ReadDataStream(BytesIO(body)))))
+            elif op == 0x04:
+                out.append(('channel', Channel.read(ReadDataStream(BytesIO(body)))))
+            pos += 9 + ln
+    except Exception:  # noqa: BLE001 - a summary that does not parse is not used
+        return []
+    return out
+
+
 def _crc(buf: Any, end: int) -> int:
     """CRC-32 of ``buf[:end]``, read in pieces of 16 MiB."""
     crc, step = 0, 1 << 24
@@ -197,6 +236,9 @@ def _records(path: Path, rep: ScanReport) -> Iterator[Tuple[str, Any]]:
             rep.complete = False
             return
         with mmap.mmap(f.fileno(), size, access=mmap.ACCESS_READ) as buf:
+            # the schemas and channels of an intact summary first: a damaged first chunk
+            # then hides no channel of the later ones
+            yield from _summary_records(buf, size)
             pos = len(MCAP_MAGIC)
             rep.readable_bytes = pos
 
