@@ -275,6 +275,13 @@ def test_mcap_sink_stores_the_config_at_open(tmp_path):
     assert got is not None and CONFIG_KEY in where
 
 
+def test_mcap_sink_refuses_a_directory(tmp_path):
+    from vbi_twin.core.errors import ConfigError
+    from vbi_twin.io.ros_record import mcap_sink
+    with pytest.raises(ConfigError, match='it is a directory'):
+        mcap_sink(_FakeNode(small()), str(tmp_path))
+
+
 # --------------------------------------------------------------------------------------------
 # 6: a damaged header
 # --------------------------------------------------------------------------------------------

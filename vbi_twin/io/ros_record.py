@@ -180,10 +180,21 @@ def mcap_sink(node: Any, arg: str) -> TopicRecorder:
     ``vbi_twin`` (key ``config``) written when the file opens (so that a recording recovered
     after a crash keeps it), and in the rosbag2 metadata ``custom_data`` (key
     ``vbi_twin.config``) written when it is finished.
+
+    Raises
+    ------
+    ConfigError
+        No path, or a path that cannot be written (a directory, ...).
+
     """
+    from vbi_twin.core.errors import ConfigError
+    from vbi_twin.io.outputs import OutputPathError, check_output
     if not arg:
-        from vbi_twin.core.errors import ConfigError
         raise ConfigError('sinks', 'mcap:', "'mcap:PATH.mcap'")
+    try:
+        check_output(arg)
+    except OutputPathError as exc:
+        raise ConfigError('sinks', f'mcap:{arg}', f'a file that can be written ({exc})') from None
     custom, records = {}, {}
     cfg = getattr(node, 'cfg', None)
     if cfg is not None:
