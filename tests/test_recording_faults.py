@@ -278,8 +278,12 @@ def test_mcap_sink_stores_the_config_at_open(tmp_path):
 def test_mcap_sink_refuses_a_directory(tmp_path):
     from vbi_twin.core.errors import ConfigError
     from vbi_twin.io.ros_record import mcap_sink
+    from vbi_twin.io.ros_record import rerun_sink
     with pytest.raises(ConfigError, match='it is a directory'):
         mcap_sink(_FakeNode(small()), str(tmp_path))
+    (tmp_path / 'd.rrd').mkdir()
+    with pytest.raises(ConfigError, match='it is a directory'):
+        rerun_sink(_FakeNode(small()), str(tmp_path / 'd.rrd'))
 
 
 # --------------------------------------------------------------------------------------------

@@ -231,7 +231,15 @@ def rerun_sink(node: Any, arg: str) -> Any:
     from vbi_twin.io.mcap_rerun import RerunTopicSink
     from vbi_twin.io.rerun_sink import (
         CorridorLayout, auto_exaggeration, open_sink, static_reference)
+    from vbi_twin.core.errors import ConfigError
+    from vbi_twin.io.outputs import OutputPathError, check_output
     dest = _parse_rerun(arg)
+    if 'rrd' in dest:
+        try:
+            check_output(dest['rrd'])
+        except OutputPathError as exc:
+            raise ConfigError('sinks', f'rerun:{arg}',
+                              f'a file that can be written ({exc})') from None
     model = getattr(node, 'model', None)
     kwargs: Dict[str, Any] = {}
     if model is not None:
