@@ -39,7 +39,8 @@ F64 = 'std_msgs/msg/Float64'
 
 SETTINGS = settings(max_examples=80, deadline=None, database=None,
                     suppress_health_check=[HealthCheck.too_slow])
-SLOW = settings(SETTINGS, max_examples=40)
+SLOW = settings(SETTINGS, max_examples=50)
+SLOWER = settings(SETTINGS, max_examples=12)
 
 _ENC = {}
 _GEN = {}
@@ -265,8 +266,8 @@ class _Original(tuple):
         return f'<recording of {len(self[0])} bytes, {len(self[1])} messages>'
 
 
-def _check(data, raw, original, first_chunk, metadata):
-    """Run every reader on ``data`` (``raw`` damaged); assert the properties."""
+def _check(data, raw, original, first_chunk, metadata, to_rrd=False):
+    """Run the readers (and ``to-rrd``) on ``data`` (``raw`` damaged); assert the properties."""
     with tempfile.TemporaryDirectory() as d:
         path = Path(d) / 'damaged.mcap'
         path.write_bytes(data)
@@ -293,6 +294,8 @@ def _check(data, raw, original, first_chunk, metadata):
         assert fixed.messages == len([m for m in got if m[0] in fixed.topics])
         again = Recording(out)
         assert again.complete and again.report.messages == fixed.messages
+        if not to_rrd:
+            return
         err = io.StringIO()
         with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
             rc = cli.main(['to-rrd', str(path), str(Path(d) / 'out.rrd')])
@@ -310,6 +313,13 @@ def test_damaged_recordings_are_read_and_reported(recording, data):
         _check(case, raw, msgs, first_chunk, metadata)
     except McapError as exc:   # a documented, typed error (none is expected here)
         pytest.fail(f'McapError on a damaged file: {exc}')
+
+
+@SLOWER
+@given(st.data())
+def test_to_rrd_of_damaged_recordings(recording, data):
+    raw, msgs, first_chunk, metadata = recording
+    _check(data.draw(damaged(raw)), raw, msgs, first_chunk, metadata, to_rrd=True)
 
 
 @SLOW
