@@ -305,7 +305,7 @@ def test_damaged_header_hides_no_chunk(twin, tmp_path, capsys, fill):
     fixed = tmp_path / 'fixed.mcap'
     assert cli.main(['recover', str(broken), str(fixed), '--json']) == 0
     rep = json.loads(capsys.readouterr().out)
-    assert rep['messages'] == n
+    assert rep['messages'] == n and rep['damaged_bytes'] > 0 and rep['problems']
     again = Recording(fixed)
     assert again.complete and again.report.messages == n
     assert stored_config(again)[0] is not None   # the metadata record after the header

@@ -98,6 +98,7 @@ def cmd_recover(args: argparse.Namespace) -> int:
         print_json({'input': src.path, 'complete': src.complete, 'problem': src.problem,
                     'readable_bytes': src.readable_bytes, 'size_bytes': src.size_bytes,
                     'chunks': src.chunks, 'bad_chunks': src.bad_chunks,
+                    'damaged_bytes': src.damaged_bytes, 'problems': src.problems,
                     'output': rep.output, 'messages': rep.messages, 'topics': rep.topics})
     else:
         sys.stdout.write(rep.describe() + '\n')
@@ -120,7 +121,8 @@ def cmd_info(args: argparse.Namespace) -> int:
     if args.json:
         print_json({'file': rep.path, 'complete': rep.complete, 'problem': rep.problem,
                     'profile': rep.profile, 'library': rep.library, 'chunks': rep.chunks,
-                    'bad_chunks': rep.bad_chunks, 'messages': rep.messages,
+                    'bad_chunks': rep.bad_chunks, 'damaged_bytes': rep.damaged_bytes,
+                    'problems': rep.problems, 'messages': rep.messages,
                     'readable_bytes': rep.readable_bytes, 'size_bytes': rep.size_bytes,
                     't_first_ns': rep.t_first_ns, 't_last_ns': rep.t_last_ns,
                     'rosbag2_metadata': rec.rosbag2_metadata() is not None,
