@@ -175,20 +175,35 @@ def mcap_sink(node: Any, arg: str) -> TopicRecorder:
     """
     Monitor sink ``mcap:PATH``: record the twin topics of the graph to ``PATH``.
 
-    The node's configuration (``node.cfg``, if it has one) is stored as params-file YAML in
-    the rosbag2 metadata ``custom_data`` (key ``vbi_twin.config``), where ``vbi-twin replay
-    --resimulate`` finds it.
+    The node's configuration (``node.cfg``, if it has one) is stored as params-file YAML
+    twice, where ``vbi-twin replay --resimulate`` finds it: in an MCAP metadata record
+    ``vbi_twin`` (key ``config``) written when the file opens (so that a recording recovered
+    after a crash keeps it), and in the rosbag2 metadata ``custom_data`` (key
+    ``vbi_twin.config``) written when it is finished.
+
+    Raises
+    ------
+    ConfigError
+        No path, or a path that cannot be written (a directory, ...).
+
     """
+    from vbi_twin.core.errors import ConfigError
+    from vbi_twin.io.outputs import OutputPathError, check_output
     if not arg:
-        from vbi_twin.core.errors import ConfigError
         raise ConfigError('sinks', 'mcap:', "'mcap:PATH.mcap'")
-    custom = {}
+    try:
+        check_output(arg)
+    except OutputPathError as exc:
+        raise ConfigError('sinks', f'mcap:{arg}', f'a file that can be written ({exc})') from None
+    custom, records = {}, {}
     cfg = getattr(node, 'cfg', None)
     if cfg is not None:
         from vbi_twin.io.config import dump_yaml
-        from vbi_twin.io.resimulate import CONFIG_KEY
-        custom[CONFIG_KEY] = dump_yaml(cfg)
-    return TopicRecorder(node, arg, custom_data=custom)
+        from vbi_twin.io.resimulate import CONFIG_KEY, METADATA_NAME
+        text = dump_yaml(cfg)
+        custom[CONFIG_KEY] = text
+        records[METADATA_NAME] = {'config': text}
+    return TopicRecorder(node, arg, custom_data=custom, metadata=records)
 
 
 def _parse_rerun(arg: str) -> Dict[str, Any]:
@@ -216,7 +231,15 @@ def rerun_sink(node: Any, arg: str) -> Any:
     from vbi_twin.io.mcap_rerun import RerunTopicSink
     from vbi_twin.io.rerun_sink import (
         CorridorLayout, auto_exaggeration, open_sink, static_reference)
+    from vbi_twin.core.errors import ConfigError
+    from vbi_twin.io.outputs import OutputPathError, check_output
     dest = _parse_rerun(arg)
+    if 'rrd' in dest:
+        try:
+            check_output(dest['rrd'])
+        except OutputPathError as exc:
+            raise ConfigError('sinks', f'rerun:{arg}',
+                              f'a file that can be written ({exc})') from None
     model = getattr(node, 'model', None)
     kwargs: Dict[str, Any] = {}
     if model is not None:
