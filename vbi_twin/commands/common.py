@@ -5,14 +5,10 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
-from pathlib import Path
 import sys
-import tempfile
 from typing import Any
 
 from vbi_twin.core.config import VbiConfig
-from vbi_twin.core.errors import ConfigError
 from vbi_twin.io.config import load_config, to_dict
 
 
@@ -58,31 +54,3 @@ def print_json(obj: Any) -> None:
 def config_json(cfg: VbiConfig) -> dict:
     """Return the resolved configuration as a JSON-able mapping."""
     return to_dict(cfg)
-
-
-def output_dir(option: str, path: Any) -> Path:
-    """
-    Make sure ``path`` is a directory this process can write into, before any work is done.
-
-    The directory (and its parents) is created if missing.
-
-    Raises
-    ------
-    ConfigError
-        Naming ``option`` and the path: an existing file, or a place that cannot be created or
-        written to.
-
-    """
-    out = Path(path)
-    if out.exists() and not out.is_dir():
-        raise ConfigError(option, str(path), 'a directory (this is an existing file)')
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryFile(dir=out):
-            pass
-    except OSError as exc:
-        reason = exc.strerror or type(exc).__name__
-        raise ConfigError(option, str(path), f'a writable directory ({reason})') from None
-    if not os.access(out, os.W_OK | os.X_OK):
-        raise ConfigError(option, str(path), 'a writable directory (permission denied)')
-    return out

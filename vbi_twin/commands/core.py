@@ -10,8 +10,7 @@ from typing import Optional
 
 import numpy as np
 
-from vbi_twin.commands.common import (add_config_args, config_from_args, config_json,
-                                      output_dir, print_json)
+from vbi_twin.commands.common import add_config_args, config_from_args, config_json, print_json
 from vbi_twin.core import kernels
 from vbi_twin.core.config import VbiConfig
 from vbi_twin.core.model import build_model, Model
@@ -19,6 +18,7 @@ from vbi_twin.core.simulate import require_result, simulate
 from vbi_twin.io.config import dump_yaml
 from vbi_twin.io.describe import describe
 from vbi_twin.io.histories import write_histories
+from vbi_twin.io.outputs import check_output_dir
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -110,7 +110,7 @@ def cmd_crossing(args: argparse.Namespace) -> int:
     """Run one crossing and print the summary."""
     cfg = config_from_args(args)
     if args.out:
-        output_dir('--out', args.out)
+        check_output_dir('--out', args.out)
     m = build_model(cfg)
     note = _compile_note(warm_up(cfg, m))
     res = require_result(simulate(cfg, m))

@@ -13,8 +13,9 @@ import json
 import sys
 from typing import List
 
-from vbi_twin.commands.common import add_config_args, config_from_args, output_dir
+from vbi_twin.commands.common import add_config_args, config_from_args
 from vbi_twin.core.errors import ConfigError
+from vbi_twin.io.outputs import check_output_dir
 from vbi_twin.core.parametric import (DEFAULT_CLASSES, DEFAULT_DEPTHS,
                                       DEFAULT_ROUGH_PATCH, DEFAULT_RUN_IN, DEFAULT_SEEDS,
                                       parse_speeds, parse_values, plan_study, SPECS,
@@ -135,7 +136,7 @@ def cmd_study(args: argparse.Namespace) -> int:
                                 classes=classes, history_speed_kmh=args.history_speed,
                                 mappings=not args.no_mappings, rough_patch=args.rough_patch,
                                 run_in=args.run_in))
-    out = output_dir('--out', args.out)
+    out = check_output_dir('--out', args.out)
     jobs = args.jobs if args.jobs is not None else runner.default_jobs()
     n = sum(len(p.cases) for p in plans)
     bar = None

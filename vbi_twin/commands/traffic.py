@@ -25,7 +25,6 @@ import json
 import math
 from pathlib import Path
 import sys
-import tempfile
 import time
 from typing import Any, Dict, List, Optional
 
@@ -33,6 +32,7 @@ from vbi_twin.commands.common import _finite, _json_default, add_config_args, co
 from vbi_twin.core.errors import ConfigError, VbiError
 from vbi_twin.core.stream import CROSSING_COLUMNS, LIMIT, TrafficStream
 from vbi_twin.core.traffic import KMH_MS, LIMITS, vehicles_from_records
+from vbi_twin.io.outputs import check_output_dir
 from vbi_twin.io.traffic import CrossingCsv, detect_file_format, FeedStats, read_feed
 from vbi_twin.io.traffic import TMG_HEADWAY
 
@@ -91,34 +91,6 @@ def check_options(args: argparse.Namespace) -> None:
         raise ConfigError('--start-gap', args.start_gap, 'a distance in [0, 10000] m')
 
 
-def check_out(out: str) -> Path:
-    """
-    Make the ``--out`` directory and check that its two files can be written.
-
-    Raises
-    ------
-    ConfigError
-        If ``out`` is a file, cannot be created or is not writable, or one of its two output
-        names is taken by something that is no file.
-
-    """
-    d = Path(out)
-    if d.exists() and not d.is_dir():
-        raise ConfigError('--out', out, 'a directory (this path is a file)')
-    try:
-        d.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryFile(dir=d):
-            pass
-    except OSError as exc:
-        raise ConfigError('--out', out, f'a directory that can be created and written '
-                                        f'({exc.strerror or exc})') from None
-    for name in ('crossings.csv', 'traffic_stats.json'):
-        if (d / name).exists() and not (d / name).is_file():
-            raise ConfigError('--out', out, f'a directory where {name} can be written '
-                                            f'({d / name} is no file)')
-    return d
-
-
 class JsonResults:
     """Print one JSON object whose ``results`` list streams, one row per line."""
 
@@ -162,7 +134,8 @@ def cmd_traffic(args: argparse.Namespace) -> int:
     path = Path(args.feed)
     if not path.is_file():
         raise ConfigError('FEED', str(path), 'an existing feed file')
-    out = check_out(args.out) if args.out else None
+    out = (check_output_dir('--out', args.out, ('crossings.csv', 'traffic_stats.json'))
+           if args.out else None)
     options: Dict[str, Any] = {}
     fmt = args.format
     if fmt == 'auto':

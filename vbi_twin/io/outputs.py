@@ -1,19 +1,21 @@
 """
-Checks of an output file path before any work is done.
+Checks of output paths before any work is done: the one home of them.
 
 A command that writes a file (``to-rrd OUT.rrd``, ``view --rrd``, ``replay --record``,
 ``recover FIXED.mcap``) calls :func:`check_output` first, so that a path that cannot be
 written, or that is one of the command's inputs, is refused with one line before anything is
-read, simulated or overwritten.
+read, simulated or overwritten; a command that writes into a directory (``--out DIR`` of
+``crossing``, ``study``, ``traffic``, ``launch``) calls :func:`check_output_dir`.
 """
 
 from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Iterable, Union
+import tempfile
+from typing import Iterable, Sequence, Union
 
-from vbi_twin.core.errors import VbiError
+from vbi_twin.core.errors import ConfigError, VbiError
 
 PathLike = Union[str, 'os.PathLike[str]']
 
@@ -85,4 +87,42 @@ def check_output(path: PathLike, inputs: Iterable[PathLike] = ()) -> Path:
     return p
 
 
-__all__ = ['OutputPathError', 'check_output', 'same_file']
+def check_output_dir(option: str, path: PathLike, files: Sequence[str] = ()) -> Path:
+    """
+    Make sure ``path`` is a directory this process can write into, before any work is done.
+
+    The directory (and its parents) is created if missing; ``files`` are the names the command
+    will write in it, which must not be taken by something that is no file.
+
+    Returns
+    -------
+    Path
+        The directory.
+
+    Raises
+    ------
+    ConfigError
+        Naming ``option`` and the path: an existing file, a place that cannot be created or
+        written to, or one of ``files`` taken by a directory.
+
+    """
+    out = Path(path)
+    if out.exists() and not out.is_dir():
+        raise ConfigError(option, str(path), 'a directory (this is an existing file)')
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=out):
+            pass
+    except OSError as exc:
+        reason = exc.strerror or type(exc).__name__
+        raise ConfigError(option, str(path), f'a writable directory ({reason})') from None
+    if not os.access(out, os.W_OK | os.X_OK):
+        raise ConfigError(option, str(path), 'a writable directory (permission denied)')
+    for name in files:
+        if (out / name).exists() and not (out / name).is_file():
+            raise ConfigError(option, str(path), f'a directory where {name} can be written '
+                                                 f'({out / name} is no file)')
+    return out
+
+
+__all__ = ['OutputPathError', 'check_output', 'check_output_dir', 'same_file']

@@ -1,0 +1,146 @@
+"""
+The twin's ROS interface as plain data: topic names and types, QoS profiles, status ids.
+
+One home for these facts, with no ROS import, so that the nodes (:mod:`vbi_twin.nodes`), the
+recorders, the session writers and the readers of recordings (:mod:`vbi_twin.io`) name the same
+topics with the same offers.  The nodes turn a :class:`QosSpec` into an rclpy profile
+(:func:`vbi_twin.nodes.messages.rclpy_qos`); the MCAP writer stores it as the offered QoS of a
+channel.  Units and fields of each topic: ``docs/topics.md``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Dict, Optional
+
+# --- topic names -------------------------------------------------------------------------------
+#: Axle states from the truck nodes (JointState: x, xdot, contact force at the stamp).
+AXLES = '/vbi/axles'
+#: Announced axle kinematics ahead of time from the truck nodes (JointState: x, xdot).
+AXLES_NEXT = '/vbi/axles/next'
+#: Surface under the axles from the bridge (JointState: s, ds/dt, d2s/dt2).
+SURFACE = '/vbi/surface'
+#: Surface slope under the axles from the bridge (JointState: position = ds/dx), decimated.
+SURFACE_SLOPE = '/vbi/surface/slope'
+#: Block coupling: the truck nodes' states and kinematics of a block of steps, and the bridge's
+#: surfaces of a block (std_msgs/Float64MultiArray).
+AXLES_BLOCK = '/vbi/axles/block'
+SURFACE_BLOCK = '/vbi/surface/block'
+#: Midspan responses of deck and slabs from the bridge (JointState: w, dw/dt, moment).
+MIDSPAN = '/vbi/midspan'
+#: Blocks of consecutive coupled steps from the bridge, the monitor's input
+#: (std_msgs/Float64MultiArray: midspans, axle positions, contact forces).
+STEPS = '/vbi/steps'
+#: Running 1+IM of the current crossing from the monitor (std_msgs/Float64).
+IMPACT = '/vbi/impact_factor'
+#: 1+IM of each finished crossing from the monitor (std_msgs/Float64).
+IMPACT_CROSSING = '/vbi/impact_factor/crossing'
+#: Each finished crossing from the monitor (std_msgs/String: one JSON object).
+CROSSINGS = '/vbi/crossings'
+#: Vehicles of a traffic stream as they take a slot, from the truck nodes (std_msgs/String JSON).
+TRAFFIC_VEHICLES = '/vbi/traffic/vehicles'
+#: Static axle loads of a traffic stream's slots from the truck nodes, for the monitor.
+TRAFFIC_LOADS = '/vbi/traffic/loads'
+#: The loads are announced where they change and at least every this many steps.
+LOADS_EVERY = 100
+#: Default live traffic source: one vehicle record per message (std_msgs/String, a CSV line).
+TRAFFIC_RECORDS = '/vbi/traffic/records'
+CLOCK = '/clock'
+DIAGNOSTICS = '/diagnostics'
+
+#: Frame of the road coordinate x (m along the corridor, z up).
+FRAME = 'road'
+
+#: Structures with a shape topic and a midspan entry, in output order.
+STRUCTURES = ('deck', 'slab1', 'slab2')
+
+
+def shape_topic(structure: str) -> str:
+    """Deflected-shape topic of ``'deck'``, ``'slab1'`` or ``'slab2'`` (PolygonStamped)."""
+    return f'/vbi/{structure}/shape'
+
+
+def truck_state_topic(vehicle: str) -> str:
+    """Sprung-mass state topic of one vehicle (JointState: body z, dz/dt, d2z/dt2)."""
+    return f'/vbi/trucks/{vehicle}/state'
+
+
+#: Message type of each fixed topic (``pkg/msg/Type``).
+TYPES: Dict[str, str] = {
+    AXLES: 'sensor_msgs/msg/JointState',
+    AXLES_NEXT: 'sensor_msgs/msg/JointState',
+    SURFACE: 'sensor_msgs/msg/JointState',
+    SURFACE_SLOPE: 'sensor_msgs/msg/JointState',
+    AXLES_BLOCK: 'std_msgs/msg/Float64MultiArray',
+    SURFACE_BLOCK: 'std_msgs/msg/Float64MultiArray',
+    MIDSPAN: 'sensor_msgs/msg/JointState',
+    STEPS: 'std_msgs/msg/Float64MultiArray',
+    IMPACT: 'std_msgs/msg/Float64',
+    IMPACT_CROSSING: 'std_msgs/msg/Float64',
+    CROSSINGS: 'std_msgs/msg/String',
+    TRAFFIC_VEHICLES: 'std_msgs/msg/String',
+    TRAFFIC_LOADS: 'sensor_msgs/msg/JointState',
+    TRAFFIC_RECORDS: 'std_msgs/msg/String',
+    CLOCK: 'rosgraph_msgs/msg/Clock',
+    DIAGNOSTICS: 'diagnostic_msgs/msg/DiagnosticArray',
+}
+SHAPE_TYPE = 'geometry_msgs/msg/PolygonStamped'
+TRUCK_STATE_TYPE = 'sensor_msgs/msg/JointState'
+
+
+def topic_type(topic: str) -> Optional[str]:
+    """Message type of a twin topic (fixed, shape or truck state), None for other topics."""
+    if topic in TYPES:
+        return TYPES[topic]
+    parts = topic.split('/')
+    if len(parts) == 4 and parts[1] == 'vbi' and parts[3] == 'shape':
+        return SHAPE_TYPE
+    if len(parts) == 5 and parts[1:3] == ['vbi', 'trucks'] and parts[4] == 'state':
+        return TRUCK_STATE_TYPE
+    return None
+
+
+# --- QoS ---------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class QosSpec:
+    """
+    A QoS profile as data (the policies by their rmw names).
+
+    Attributes
+    ----------
+    history : str
+        ``'keep_last'`` or ``'keep_all'``.
+    depth : int
+        History depth (keep last).
+    reliability : str
+        ``'reliable'`` or ``'best_effort'``.
+    durability : str
+        ``'volatile'`` or ``'transient_local'``.
+
+    """
+
+    history: str = 'keep_last'
+    depth: int = 10
+    reliability: str = 'reliable'
+    durability: str = 'volatile'
+
+
+#: Per-step topics that the monitor or a recorder reads (``/vbi/axles``, ``/vbi/midspan``,
+#: ``/vbi/steps``, ``/clock``, the blocks from the trucks): reliable, volatile, keep all.
+#: Nothing is lost: a reader that lags holds the writer back once the writer's history is full
+#: (flow control), which keeps a lockstep run complete and deterministic.
+STEP_QOS = QosSpec('keep_all', 1)
+#: The bridge's answer to the trucks (``/vbi/surface``, ``/vbi/surface/block``): reliable,
+#: volatile, keep last 1000, so that a killed truck node (whose reader stays matched until its
+#: lease expires) cannot hold the bridge back.
+EXCHANGE_QOS = QosSpec('keep_last', 1000)
+#: Decimated topics (shapes, vehicle states, running 1+IM): reliable, volatile, keep last 10.
+SLOW_QOS = QosSpec('keep_last', 10)
+#: /diagnostics: reliable, keep last 100 (bursts of events).
+DIAG_QOS = QosSpec('keep_last', 100)
+#: /diagnostics read as a sign of life: best effort, so that a sample being repaired does not
+#: hold back the later ones (a reliable reader delivers in order).
+ALIVE_QOS = QosSpec('keep_last', 100, 'best_effort')
+#: /clock: like the other per-step topics (a recording holds every step); ROS 2 time sources
+#: subscribe best effort, which matches a reliable offer and never holds the bridge back.
+CLOCK_QOS = STEP_QOS
