@@ -49,6 +49,7 @@ from vbi_twin.core.model import build_model
 from vbi_twin.core.slots import PARK
 from vbi_twin.nodes import messages as m
 from vbi_twin.nodes import step_block as sb
+from vbi_twin.nodes.crossing_state import BlockSequence, Extremes, GAP, gap_reason, LATE
 from vbi_twin.nodes.params import flag, number, Setting, text
 from vbi_twin.nodes.runtime import duration, run, TwinNode
 from vbi_twin.nodes.sinks import open_sinks
@@ -59,7 +60,8 @@ PARK_BELOW = 0.5 * PARK
 #: Columns of the ``crossings_csv`` summary.
 CROSSING_CSV_COLUMNS = ('index', 'start_s', 'end_s', 'n_vehicles', 'vehicles', 'impact_factor',
                         'impact_factor_moment', 'exceeds_limit', 'limit', 'deck_midspan_min_m',
-                        'deck_midspan_static_min_m', 'contact_force_min_N', 'complete')
+                        'deck_midspan_static_min_m', 'contact_force_min_N', 'complete',
+                        'incomplete_reason', 'applied_end_s')
 #: Queued messages that trigger a drain (besides the 10 ms timer).
 QUEUE = 256
 
@@ -69,64 +71,6 @@ SUMMARY_KEYS = ('impact_factor', 'impact_factor_moment', 'deck_midspan_min_m',
                 'deck_moment_static_max_Nm', 'slab1_midspan_min_m', 'slab2_midspan_min_m',
                 'contact_force_min_N', 'contact_force_max_N', 'lift_off', 'steps', 'iterations',
                 'wall_s')
-
-
-class _Extremes:
-    """Running maxima/minima of one event (a crossing or the whole run)."""
-
-    def __init__(self, k: int) -> None:
-        self.start = k
-        self.last_on = k
-        self.end = k
-        self.dyn_abs = 0.0
-        self.sta_abs = 0.0
-        self.mom_abs = 0.0
-        self.smom_abs = 0.0
-        self.w_min = np.inf
-        self.t_w_min = 0.0
-        self.ws_min = np.inf
-        self.mom_max = -np.inf
-        self.smom_max = -np.inf
-        self.f_min = np.inf
-        self.f_max = -np.inf
-        self.slab_min = [np.inf, np.inf]
-        self.complete = True
-        self.vehicles: set = set()
-
-    def add(self, k: int, t: float, w: float, ws: float, mom: float, smom: float) -> None:
-        self.end = k
-        self.dyn_abs = max(self.dyn_abs, abs(w))
-        self.sta_abs = max(self.sta_abs, abs(ws))
-        self.mom_abs = max(self.mom_abs, abs(mom))
-        self.smom_abs = max(self.smom_abs, abs(smom))
-        if w < self.w_min:
-            self.w_min, self.t_w_min = w, t
-        self.ws_min = min(self.ws_min, ws)
-        self.mom_max = max(self.mom_max, mom)
-        self.smom_max = max(self.smom_max, smom)
-
-    def add_block(self, ks: np.ndarray, t: np.ndarray, w: np.ndarray, ws: np.ndarray,
-                  mom: np.ndarray, smom: np.ndarray) -> None:
-        """:meth:`add` for consecutive steps at once (the same numbers)."""
-        self.end = int(ks[-1])
-        self.dyn_abs = max(self.dyn_abs, float(np.abs(w).max()))
-        self.sta_abs = max(self.sta_abs, float(np.abs(ws).max()))
-        self.mom_abs = max(self.mom_abs, float(np.abs(mom).max()))
-        self.smom_abs = max(self.smom_abs, float(np.abs(smom).max()))
-        i = int(np.argmin(w))
-        if w[i] < self.w_min:
-            self.w_min, self.t_w_min = float(w[i]), float(t[i])
-        self.ws_min = min(self.ws_min, float(ws.min()))
-        self.mom_max = max(self.mom_max, float(mom.max()))
-        self.smom_max = max(self.smom_max, float(smom.max()))
-
-    @property
-    def impact_factor(self) -> float:
-        return self.dyn_abs / self.sta_abs if self.sta_abs > 0.0 else float('nan')
-
-    @property
-    def impact_factor_moment(self) -> float:
-        return self.mom_abs / self.smom_abs if self.smom_abs > 0.0 else float('nan')
 
 
 class MonitorNode(TwinNode):
@@ -191,19 +135,23 @@ class MonitorNode(TwinNode):
         self.mid: Dict[int, tuple] = {}
         # /vbi/steps blocks are queued by the callback and handled by the drain
         self.q_steps: List[Float64MultiArray] = []
-        self.k_block = 0                 # the step the next block must start with
+        self.blocks = BlockSequence()    # the step the next block should start with, gaps
         # step -> [x, f (all axles, NaN: not in the model), number of vehicles in the model]
         self.ax: Dict[int, list] = {}
         self.next_k = 0
         self.dropped: Dict[int, int] = {}
-        self.run_x = _Extremes(0)
+        self.run_x = Extremes(0)
         self.f_min = np.inf
         self.f_max = -np.inf
         self.slab_min = [np.inf, np.inf]
         self.lift_off: List[dict] = []
-        self.crossing: Optional[_Extremes] = None
+        self.crossing: Optional[Extremes] = None
         self.crossings: List[dict] = []
-        self._next_incomplete = False
+        # faults by the first step they touch (a truck dropped), the reasons that make the next
+        # crossing incomplete, and the first step after the last gap
+        self.faults: Dict[int, List[str]] = {}
+        self._pending: List[str] = []
+        self._resume_k = -1
         self.gap_steps = 0
         self.rejected = {r: 0 for r in m.REJECT_REASONS}
         self.bridge_values: Dict[str, str] = {}
@@ -245,7 +193,7 @@ class MonitorNode(TwinNode):
                                  m.DIAG_QOS)
         self.create_timer(0.1, self._poll)
         self.create_timer(0.01, self._drain)
-        self.create_timer(s['diagnostics_period'], self._publish_diagnostics)
+        self.create_timer(s['diagnostics_period'], self._periodic_diagnostics)
         self.get_logger().info(f'monitoring {len(self.names)} trucks, 1+IM limit {self.limit:g}')
 
     # --- sinks ---------------------------------------------------------------------------------
@@ -280,8 +228,9 @@ class MonitorNode(TwinNode):
             self._to_sinks(topic, msg, m.stamp_seconds(msg.header.stamp))
         return forward
 
-    def _to_sinks(self, topic: str, msg: Any, t: float) -> None:
-        self.t_sink_msg = time.monotonic()
+    def _to_sinks(self, topic: str, msg: Any, t: float, own: bool = False) -> None:
+        if not own:                      # (what the monitor publishes is not still arriving)
+            self.t_sink_msg = time.monotonic()
         for sink in self.sinks:
             try:
                 sink.on_message(topic, msg, t)
@@ -318,12 +267,16 @@ class MonitorNode(TwinNode):
         try:
             rows = sb.decode_block(msg, n)
             k0 = int(rows[0, 0])
-            if k0 != self.k_block:
-                raise m.Rejected(m.OUT_OF_ORDER, f'steps from {k0}, expected {self.k_block}')
+            verdict, expected = self.blocks.take(k0, len(rows))
+            if verdict == LATE:
+                raise m.Rejected(m.OUT_OF_ORDER, f'steps from {k0}, expected {expected} or '
+                                                 'later')
         except m.Rejected as err:
             self._reject(err, m.STEPS)
             return
-        self.k_block = k0 + len(rows)
+        if verdict == GAP:
+            self.get_logger().warning(f'{m.STEPS}: {gap_reason(expected, k0)}, taking the '
+                                      'steps after them')
         deck, slab1, slab2 = (sb.midspan_column(name) for name in sb.STRUCTURES)
         w, mom = rows[:, deck], rows[:, deck + 2]
         s1 = np.nan_to_num(rows[:, slab1], nan=0.0)   # 0: no such slab (as simulate())
@@ -424,19 +377,56 @@ class MonitorNode(TwinNode):
         self.dropped[v] = last
         self.get_logger().warning(f'the bridge dropped truck {self.names[v]!r} after step '
                                   f'{last}: the crossing is incomplete')
-        # (the bridge's rows after the drop carry NaN for its axles: nothing to undo here)
-        if self.crossing is not None:
-            self.crossing.complete = False
-        else:
-            self._next_incomplete = True
+        # the crossing open at step last + 1 (the first without the truck) keeps what came before
+        k = max(last + 1, self.next_k)
+        self.faults.setdefault(k, []).append(f'truck {self.names[v]} dropped after step {last}')
         self._publish_diagnostics()
+
+    def _fault(self, k: int, reasons: List[str]) -> None:
+        """Take a fault at step ``k``: the open crossing stops there, or the next one is marked."""
+        if self.crossing is not None:
+            for reason in reasons:
+                self.crossing.freeze(k, reason)
+        else:
+            self._pending += reasons
+
+    def _skip_gap(self, k: int, after: int) -> None:
+        """Pass the missing steps ``k .. after - 1`` (counted; the open crossing stops)."""
+        self.gap_steps += after - k
+        if self.crossing is not None:    # (one that starts with step `after` is marked)
+            self.crossing.freeze(k, gap_reason(k, after))
+        for j in [j for j in self.faults if j < after]:      # drops inside the gap
+            self.faults.setdefault(after, []).extend(self.faults.pop(j))
+        for j in sorted(j for j in self.load_changes if j < after):
+            self.loads = self.load_changes.pop(j)
+        self._resume_k = after
+        self.next_k = after
+
+    def _new_crossing(self, k: int) -> Extremes:
+        c = self.crossing = Extremes(k)
+        for reason in self._pending:
+            c.mark(reason)
+        self._pending = []
+        if k == self._resume_k:
+            c.mark('started in missing steps')
+        return c
 
     # --- processing ----------------------------------------------------------------------------
     def _process(self, force: bool = False) -> None:
         nv = len(self.names)
         block: List[int] = []
-        while self.next_k in self.mid:
+        while True:
             k = self.next_k
+            if k not in self.mid:
+                after = self.blocks.gaps.get(k)
+                if after is None or (self.traffic and after - 1 > self.plan_k and not force):
+                    break
+                if block:
+                    self._block(block)
+                    block = []
+                del self.blocks.gaps[k]
+                self._skip_gap(k, after)
+                continue
             if self.traffic:
                 if k > self.plan_k and not force:
                     break                    # the loads of step k are not announced yet
@@ -445,7 +435,12 @@ class MonitorNode(TwinNode):
                         self._block(block)
                         block = []
                     self.loads = self.load_changes.pop(k)
-            if self.ax[k][2] == nv:
+            if k in self.faults:
+                if block:
+                    self._block(block)
+                    block = []
+                self._fault(k, self.faults.pop(k))
+            if self.ax[k][2] == nv and not self._frozen():
                 block.append(k)          # every truck in the model: the common case
                 self.next_k = k + 1
                 continue
@@ -461,6 +456,10 @@ class MonitorNode(TwinNode):
             self.t_progress = time.monotonic()
         if self.bridge_final is not None and self.next_k > self.bridge_final:
             self._finalize()
+
+    def _frozen(self) -> bool:
+        """Whether the open crossing takes no more steps (they do not count for the run)."""
+        return self.crossing is not None and self.crossing.frozen
 
     def _block(self, ks: List[int]) -> None:
         """Process consecutive steps with every truck's state, vectorised (as :meth:`_step`)."""
@@ -511,10 +510,7 @@ class MonitorNode(TwinNode):
                 if not len(nz):
                     return
                 i += int(nz[0])
-                c = self.crossing = _Extremes(int(kk[i]))
-                if self._next_incomplete:
-                    c.complete = False
-                    self._next_incomplete = False
+                c = self._new_crossing(int(kk[i]))
             seg_k = kk[i:]
             last_on = np.maximum.accumulate(np.where(on[i:], seg_k, c.last_on))
             ends = np.flatnonzero(~on[i:] & ((seg_k - last_on) * self.dt
@@ -537,7 +533,7 @@ class MonitorNode(TwinNode):
             c.add_block(kk[sl], t[sl], w[sl], ws[sl], mom[sl], ms[sl])
             later = kk[sl] >= 1
             if later.any():
-                c.f_min = min(c.f_min, float(np.fmin.reduce(fs[sl][later], axis=None)))
+                c.add_force(float(np.fmin.reduce(fs[sl][later], axis=None)))
             if len(ends):
                 self._end_crossing(truncated=False)
             i = stop
@@ -566,10 +562,12 @@ class MonitorNode(TwinNode):
             ws = ms = 0.0
             inside = np.zeros(0, dtype=bool)
             on_deck = False
-        self.run_x.add(k, t, w, ws, mom, ms)
-        self.slab_min[0] = min(self.slab_min[0], s1)
-        self.slab_min[1] = min(self.slab_min[1], s2)
-        if k >= 1 and len(fs):
+        applied = not self._frozen()     # (after a fault in the open crossing: not applied)
+        if applied:
+            self.run_x.add(k, t, w, ws, mom, ms)
+            self.slab_min[0] = min(self.slab_min[0], s1)
+            self.slab_min[1] = min(self.slab_min[1], s2)
+        if applied and k >= 1 and len(fs):
             fmin, fmax = float(np.fmin.reduce(fs)), float(np.fmax.reduce(fs))
             self.f_min = min(self.f_min, fmin)
             self.f_max = max(self.f_max, fmax)
@@ -609,10 +607,7 @@ class MonitorNode(TwinNode):
         c = self.crossing
         if on_deck:
             if c is None:
-                c = self.crossing = _Extremes(k)
-                if self._next_incomplete:
-                    c.complete = False
-                    self._next_incomplete = False
+                c = self._new_crossing(k)
             c.last_on = k
             owners = self.vehicle_of[inside] if idx is None else self.vehicle_of[idx[inside]]
             for v in set(owners.tolist()):
@@ -621,7 +616,7 @@ class MonitorNode(TwinNode):
             return
         c.add(k, t, w, ws, mom, ms)
         if k >= 1 and len(fs):
-            c.f_min = min(c.f_min, float(np.fmin.reduce(fs)))
+            c.add_force(float(np.fmin.reduce(fs)))
         if k % self._publish_every == 0:
             self._publish(self.pub_if, m.IMPACT, c.impact_factor, t)
         if not on_deck and (k - c.last_on) * self.dt >= self.fv - 0.5 * self.dt:
@@ -632,8 +627,10 @@ class MonitorNode(TwinNode):
         self.crossing = None
         if c is None:
             return
+        if truncated:
+            c.mark('the run ended during the crossing')
         value = c.impact_factor
-        complete = c.complete and not truncated
+        complete = c.complete
         entry = {
             'index': len(self.crossings),
             'start_s': c.start * self.dt,
@@ -645,19 +642,22 @@ class MonitorNode(TwinNode):
             'contact_force_min_N': float(c.f_min) if np.isfinite(c.f_min) else None,
             'vehicles': sorted({self._vehicle_name(v, k) for v, k in c.vehicles}),
             'complete': complete,
-            'exceeds_limit': bool(value > self.limit),
+            'exceeds_limit': c.exceeds(self.limit),
+            'incomplete_reason': '; '.join(c.reasons),
+            'applied_end_s': c.window_end * self.dt,
         }
         self.crossings.append(entry)
         self._publish(self.pub_if_crossing, m.IMPACT_CROSSING, value, c.end * self.dt)
         text_msg = String(data=json.dumps(entry))
         self.pub_crossings.publish(text_msg)
         if self.sinks:
-            self._to_sinks(m.CROSSINGS, text_msg, c.end * self.dt)
+            self._to_sinks(m.CROSSINGS, text_msg, c.end * self.dt, own=True)
         if self.crossings_csv is not None:
             self.crossings_csv.write({**entry, 'vehicles': ';'.join(entry['vehicles']),
                                       'n_vehicles': len(entry['vehicles']),
                                       'limit': self.limit})
-        note = '' if complete else ' (incomplete)'
+        note = '' if complete else (f' (incomplete: {entry["incomplete_reason"]}; taken up to '
+                                    f'{entry["applied_end_s"]:.3f} s)')
         text = (f'crossing {entry["index"]} ({", ".join(entry["vehicles"])}): 1+IM = '
                 f'{value:.4f}{note}'
                 + (f' above the limit {self.limit:g}' if entry['exceeds_limit'] else ''))
@@ -672,7 +672,7 @@ class MonitorNode(TwinNode):
         msg = Float64(data=float(value))
         pub.publish(msg)
         if self.sinks:
-            self._to_sinks(topic, msg, t)
+            self._to_sinks(topic, msg, t, own=True)
 
     # --- end of run ----------------------------------------------------------------------------
     def _poll(self) -> None:
@@ -695,13 +695,19 @@ class MonitorNode(TwinNode):
         self.finished = True
         if self.bridge_final is not None and self.next_k <= self.bridge_final:
             self.gap_steps += self.bridge_final + 1 - self.next_k   # never received
+            self._fault(self.next_k, [gap_reason(self.next_k, self.bridge_final + 1)])
+        for k in sorted(self.faults):
+            self._fault(k, self.faults.pop(k))
         if self.crossing is not None:
             c = self.crossing
             self._end_crossing(truncated=(c.end - c.last_on) * self.dt < self.fv - 0.5 * self.dt)
         res = self.result()
-        self.get_logger().info(
-            f'run finished: {res["steps"]} steps, 1+IM = {res["impact_factor"]:.4f} over '
-            f'{len(self.crossings)} crossing(s)' + ('' if res['complete'] else ' (incomplete)'))
+        text = (f'run finished: {res["steps"]} steps, 1+IM = {res["impact_factor"]:.4f} over '
+                f'{len(self.crossings)} crossing(s)')
+        if res['complete']:
+            self.get_logger().info(text)
+        else:
+            self.get_logger().warning(f'{text}, incomplete: {"; ".join(res["problems"])}')
         self._write_history()
         self.write_result(res)
         self._publish_diagnostics()
@@ -760,12 +766,10 @@ class MonitorNode(TwinNode):
         """Return the result file's content: summary, crossings, faults."""
         bridge_rejected = {k.split('/', 1)[1]: int(v) for k, v in self.bridge_values.items()
                            if k.startswith('rejected/')}
-        complete = (not self.dropped and not self.gap_steps and not self.bridge_failed
-                    and all(c['complete'] for c in self.crossings) and self.finished
-                    and self.bridge_final is not None and self.next_k > self.bridge_final)
         return {
             **self.summary(),
-            'complete': complete,
+            'complete': not self.problems(),
+            'problems': self.problems(),
             'finished': self.finished,
             'impact_limit': self.limit,
             'crossings': self.crossings,
@@ -776,6 +780,24 @@ class MonitorNode(TwinNode):
             'bridge_rejected': bridge_rejected,
             'bridge_failure': self.bridge_failed,
         }
+
+    def problems(self) -> List[str]:
+        """Why the run's result is incomplete or empty (empty list: it is neither)."""
+        out = []
+        if self.bridge_failed:
+            out.append(f'the bridge failed: {self.bridge_failed}')
+        if not self.finished or self.bridge_final is None:
+            out.append('the run did not finish')
+        if self.next_k == 0:
+            out.append(f'no step received on {m.STEPS}')
+        out += [f'truck {self.names[v]} dropped after step {last}'
+                for v, last in self.dropped.items()]
+        if self.gap_steps:
+            out.append(f'{self.gap_steps} step(s) missing on {m.STEPS}')
+        incomplete = sum(1 for c in self.crossings if not c['complete'])
+        if incomplete:
+            out.append(f'{incomplete} incomplete crossing(s)')
+        return out
 
     def _write_history(self) -> None:
         if self.history is None or not self.history['t']:
@@ -789,6 +811,11 @@ class MonitorNode(TwinNode):
         np.savetxt(d / 'midspans.csv', np.column_stack([h[c] for c in cols]), delimiter=',',
                    fmt='%.10e', header='t_s,deck_mid_m,deck_mid_static_m,deck_moment_Nm,'
                    'deck_moment_static_Nm,slab1_mid_m,slab2_mid_m', comments='')
+
+    def _periodic_diagnostics(self) -> None:
+        # once finished, the last status has gone out: no more traffic for the recorders
+        if self.t_finalized is None:
+            self._publish_diagnostics()
 
     def _publish_diagnostics(self) -> None:
         c = self.crossings[-1] if self.crossings else None
@@ -812,7 +839,8 @@ class MonitorNode(TwinNode):
         if self.bridge_failed:
             level = DiagnosticStatus.ERROR
             problems.insert(0, f'bridge failed: {self.bridge_failed}')
-        head = (f'1+IM {c["impact_factor"]:.4f} (crossing {c["index"]})' if c
+        head = (f'1+IM {c["impact_factor"]:.4f} (crossing {c["index"]}'
+                + ('' if c['complete'] else ', incomplete') + ')' if c
                 else (f'running 1+IM {self.crossing.impact_factor:.4f}' if self.crossing
                       else 'waiting for a crossing'))
         values: Dict[str, Any] = {
@@ -824,8 +852,9 @@ class MonitorNode(TwinNode):
             'crossings': len(self.crossings),
             'last_crossing_impact_factor': c['impact_factor'] if c else float('nan'),
             'last_crossing_complete': c['complete'] if c else True,
-            'max_crossing_impact_factor': max((e['impact_factor'] for e in self.crossings),
-                                              default=float('nan')),
+            'last_crossing_incomplete_reason': c['incomplete_reason'] if c else '',
+            'max_crossing_impact_factor': max((e['impact_factor'] for e in self.crossings
+                                               if e['complete']), default=float('nan')),
             'crossings_above_limit': exceeded,
             'incomplete_crossings': incomplete,
             'lift_off': bool(self.lift_off),
@@ -845,7 +874,7 @@ class MonitorNode(TwinNode):
         msg = m.diagnostic_array(m.step_stamp(max(self.next_k - 1, 0), self.dt), [status])
         self.pub_diag.publish(msg)
         if self.sinks:
-            self._to_sinks(m.DIAGNOSTICS, msg, m.stamp_seconds(msg.header.stamp))
+            self._to_sinks(m.DIAGNOSTICS, msg, m.stamp_seconds(msg.header.stamp), own=True)
 
     def _close_sinks(self) -> None:
         if self.crossings_csv is not None:

@@ -1,0 +1,230 @@
+"""
+Faults of the live twin, in memory: the monitor fed ``/vbi/steps`` blocks without a ROS graph.
+
+The blocks are built from an in-process :func:`vbi_twin.core.simulate.simulate` run (the
+reference), then damaged as a fault would: blocks lost, a truck dropped.  The monitor node is
+built in this process (``rclpy.init`` with its params file) and its handlers are called
+directly; nothing is spun.
+"""
+
+import csv
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+rclpy = pytest.importorskip('rclpy')
+
+from vbi_twin.commands.launch import MONITOR, NodeSpec, write_params  # noqa: E402
+from vbi_twin.core.config import VbiConfig, VehicleConfig  # noqa: E402
+from vbi_twin.core.model import build_model  # noqa: E402
+from vbi_twin.core.simulate import simulate  # noqa: E402
+from vbi_twin.nodes import step_block as sb  # noqa: E402
+from vbi_twin.nodes.crossing_state import BlockSequence, Extremes, GAP, LATE, TAKE  # noqa: E402
+
+ROWS = 20
+
+
+class _Capture:
+    """Stands in for a publisher: keeps what is published."""
+
+    def __init__(self):
+        self.sent = []
+
+    def publish(self, msg):
+        self.sent.append(msg)
+
+    def wait_for_all_acked(self, timeout=None):
+        return True
+
+
+@pytest.fixture
+def monitor(tmp_path, ros_domain_id):
+    """Return a factory of monitor nodes built in this process (destroyed at the end)."""
+    made = []
+
+    def make(cfg, **settings):
+        result = tmp_path / f'monitor{len(made)}.json'
+        spec = NodeSpec(MONITOR, 'monitor_node', {'result_file': str(result), **settings},
+                        str(result))
+        params = write_params(cfg, [spec], tmp_path / f'params{len(made)}.yaml')
+        if rclpy.ok():
+            rclpy.shutdown()
+        rclpy.init(args=['monitor', '--ros-args', '--params-file', str(params),
+                         '-r', f'__node:={MONITOR}'])
+        from vbi_twin.nodes.monitor_node import MonitorNode
+        node = MonitorNode()
+        node.pub_diag = _Capture()
+        made.append(node)
+        return node
+
+    yield make
+    for node in made:
+        node.destroy_node()
+    if rclpy.ok():
+        rclpy.shutdown()
+
+
+def rows_of(res):
+    """Return the /vbi/steps columns of an in-process run: (midspan (n, 9), x, f)."""
+    n = len(res.t)
+    mid = np.full((n, sb.X0 - 1), np.nan)
+    deck = sb.midspan_column('deck') - 1
+    mid[:, deck] = res.deck_mid
+    mid[:, deck + 1] = 0.0
+    mid[:, deck + 2] = res.deck_moment
+    return mid, res.x.copy(), res.contact_force.copy()
+
+
+def blocks_of(mid, x, f):
+    """Messages of ROWS steps each (the last one shorter), as the bridge sends them."""
+    writer = sb.StepBlockWriter(x.shape[1], ROWS)
+    msgs = writer.add_rows(0, mid, x, f)
+    last = writer.take()
+    return msgs + ([last] if last is not None else [])
+
+
+def feed(node, msgs, final_step):
+    """Hand the blocks to the monitor, then the bridge's end of run."""
+    for msg in msgs:
+        node._on_steps(msg)
+    node._drain()
+    node.bridge_final = final_step
+    node._process()
+    assert node.finished
+
+
+def on_deck(res, model):
+    d0, d1 = model.structure.span('deck')
+    return ((res.x >= d0) & (res.x <= d1)).any(axis=1)
+
+
+def window_if(res, a, b):
+    """Deflection 1+IM over steps a .. b - 1 of the reference (closed form of the ratio)."""
+    return np.abs(res.deck_mid[a:b]).max() / np.abs(res.deck_mid_static[a:b]).max()
+
+
+# --- the block sequence and the event extremes ------------------------------------------------
+def test_block_sequence_takes_later_blocks_across_a_gap():
+    seq = BlockSequence()
+    assert seq.take(0, 20) == (TAKE, 0)
+    assert seq.take(60, 20) == (GAP, 20)           # 20 .. 59 missing
+    assert seq.take(40, 20) == (LATE, 80)          # overtaken: refused
+    assert seq.take(80, 5) == (TAKE, 80)
+    assert seq.gaps == {20: 60} and seq.next == 85
+    assert seq.pop_gap(20) == 60 and seq.pop_gap(20) is None
+
+
+def test_frozen_event_keeps_the_steps_before_the_fault():
+    e = Extremes(0)
+    e.add(0, 0.0, -1.0, -1.0, 2.0, 2.0)
+    e.add(1, 0.001, -1.2, -1.0, 2.0, 2.0)
+    e.freeze(2, 'truck a dropped after step 1')
+    e.add(2, 0.002, -9.0, -1.0, 9.0, 2.0)          # not applied
+    e.add_force(-5.0)
+    assert e.impact_factor == pytest.approx(1.2) and e.impact_factor_moment == 1.0
+    assert e.end == 2 and e.window_end == 1 and not e.complete
+    assert e.f_min == np.inf and not e.exceeds(1.0)
+    done = Extremes(0)
+    done.add(0, 0.0, -1.2, -1.0, 1.0, 1.0)
+    assert done.exceeds(1.1) and not done.exceeds(1.3)
+
+
+# --- the monitor node ---------------------------------------------------------------------------
+def test_monitor_resyncs_after_missing_the_first_blocks(monitor):
+    cfg = VbiConfig()
+    model = build_model(cfg)
+    res = simulate(cfg, model)
+    msgs = blocks_of(*rows_of(res))
+    node = monitor(cfg)
+    n = len(res.t)
+    assert not on_deck(res, model)[:2 * ROWS].any()
+    feed(node, msgs[2:], n - 1)                     # the first two blocks never came
+    out = node.result()
+    assert node.rejected['out_of_order'] == 0
+    assert out['steps'] == n - 1 and out['gap_steps'] == 2 * ROWS
+    assert not out['complete'] and f'{2 * ROWS} step(s) missing on /vbi/steps' in out['problems']
+    # the crossing lies after the gap: complete, and the reference's 1+IM
+    (c,) = out['crossings']
+    assert c['complete'] and c['incomplete_reason'] == ''
+    assert c['impact_factor'] == pytest.approx(res.impact_factor, rel=1e-9)
+    assert out['impact_factor'] == pytest.approx(res.impact_factor, rel=1e-9)
+
+
+def test_gap_in_a_crossing_is_a_gap_and_the_crossing_stops_there(monitor, tmp_path):
+    cfg = VbiConfig()
+    model = build_model(cfg)
+    res = simulate(cfg, model)
+    msgs = blocks_of(*rows_of(res))
+    deck = on_deck(res, model)
+    start = int(np.argmax(deck))
+    lost = (start // ROWS) + 10                     # a block in the middle of the crossing
+    k_gap = lost * ROWS
+    assert deck[k_gap:k_gap + ROWS].all()
+    node = monitor(cfg, impact_limit=0.5, crossings_csv=str(tmp_path / 'crossings.csv'))
+    feed(node, msgs[:lost] + msgs[lost + 1:], len(res.t) - 1)
+    out = node.result()
+    assert out['gap_steps'] == ROWS and node.rejected['out_of_order'] == 0
+    (c,) = out['crossings']
+    assert not c['complete'] and not c['exceeds_limit']
+    assert c['incomplete_reason'] == f'{ROWS} steps missing ({k_gap}..{k_gap + ROWS - 1})'
+    assert c['applied_end_s'] == pytest.approx((k_gap - 1) * model.dt)
+    assert c['impact_factor'] == pytest.approx(window_if(res, start, k_gap), rel=1e-9)
+    with open(tmp_path / 'crossings.csv', newline='') as fh:
+        (row,) = list(csv.DictReader(fh))
+    assert row['complete'] == 'False' and row['exceeds_limit'] == 'False'
+    assert row['incomplete_reason'] == c['incomplete_reason']
+
+
+def platoon():
+    return VbiConfig(vehicles=(VehicleConfig(name='truck_a'),
+                               VehicleConfig(name='truck_b', entry_time=0.4)))
+
+
+def test_dropped_truck_is_no_exceedance_and_its_crossing_stops_at_the_drop(monitor, tmp_path):
+    cfg = platoon()
+    model = build_model(cfg)
+    res = simulate(cfg, model)
+    mid, x, f = rows_of(res)
+    deck = on_deck(res, model)
+    start = int(np.argmax(deck))
+    axles_a = np.flatnonzero(model.fleet.vehicle == 0)
+    # truck_a is dropped while both trucks are on the deck; what follows is not the
+    # platoon's response (the deck rebounds as the truck's load vanishes): make it large
+    both = np.flatnonzero(((x >= model.structure.span('deck')[0])
+                           & (x <= model.structure.span('deck')[1])).any(axis=0))
+    assert len(both) == x.shape[1]
+    k_drop = start + int(0.6 / model.dt)
+    assert deck[k_drop]
+    x[k_drop:, axles_a] = np.nan
+    f[k_drop:, axles_a] = np.nan
+    mid[k_drop:, sb.midspan_column('deck') - 1] *= 3.0
+    node = monitor(cfg, impact_limit=1.0, crossings_csv=str(tmp_path / 'crossings.csv'))
+    feed(node, blocks_of(mid, x, f), len(res.t) - 1)
+    out = node.result()
+    assert out['dropped'] == {'truck_a': k_drop - 1}
+    (c,) = out['crossings']
+    assert not c['complete'] and not c['exceeds_limit']
+    assert c['incomplete_reason'] == f'truck truck_a dropped after step {k_drop - 1}'
+    assert c['applied_end_s'] == pytest.approx((k_drop - 1) * model.dt)
+    expected = window_if(res, start, k_drop)
+    assert c['impact_factor'] == pytest.approx(expected, rel=1e-9)
+    # the run's values: over what was applied too
+    assert out['impact_factor'] == pytest.approx(window_if(res, 0, k_drop), rel=1e-9)
+    assert not out['complete'] and f'truck truck_a dropped after step {k_drop - 1}' \
+        in out['problems']
+    with open(tmp_path / 'crossings.csv', newline='') as fh:
+        (row,) = list(csv.DictReader(fh))
+    assert row['exceeds_limit'] == 'False' and row['complete'] == 'False'
+    # /diagnostics: no crossing above the limit, one incomplete
+    status = node.pub_diag.sent[-1].status[0]
+    values = {kv.key: kv.value for kv in status.values}
+    assert values['crossings_above_limit'] == '0' and values['incomplete_crossings'] == '1'
+    assert 'above' not in status.message and 'incomplete' in status.message
+    assert values['last_crossing_incomplete_reason'] == c['incomplete_reason']
+
+
+def test_crossing_state_is_ros_free():
+    text = Path(__file__).resolve().parents[1].joinpath(
+        'vbi_twin', 'nodes', 'crossing_state.py').read_text()
+    assert 'rclpy' not in text and 'import ros' not in text
