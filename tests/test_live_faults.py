@@ -8,6 +8,7 @@ directly; nothing is spun.
 """
 
 import csv
+import time
 from pathlib import Path
 
 import numpy as np
@@ -228,3 +229,25 @@ def test_crossing_state_is_ros_free():
     text = Path(__file__).resolve().parents[1].joinpath(
         'vbi_twin', 'nodes', 'crossing_state.py').read_text()
     assert 'rclpy' not in text and 'import ros' not in text
+
+
+def test_end_of_run_is_not_held_back_by_the_monitors_own_diagnostics(monitor):
+    cfg = VbiConfig()
+    res = simulate(cfg, build_model(cfg))
+    period = 0.15                                   # faster than the settle time
+    node = monitor(cfg, sinks='memory:', sink_settle=0.3, sink_timeout=30.0,
+                   diagnostics_period=period)
+    (diag_timer,) = [t for t in node.timers
+                     if abs(t.timer_period_ns - period * 1e9) < 1e3]
+    feed(node, blocks_of(*rows_of(res)), len(res.t) - 1)
+    t0 = time.monotonic()
+    next_diag = t0
+    while not node.done and time.monotonic() - t0 < 3.0:
+        now = time.monotonic()
+        if now >= next_diag:                        # what the executor would run
+            diag_timer.callback()
+            next_diag = now + period
+        node._poll()
+        time.sleep(0.02)
+    assert node.done and time.monotonic() - t0 < 1.0
+    assert node.sinks == []                         # closed

@@ -11,11 +11,12 @@ Every process gets ``ROS_AUTOMATIC_DISCOVERY_RANGE`` from ``--discovery`` (defau
 whatever the environment says: widening discovery must be asked for) and the inherited
 ``ROS_DOMAIN_ID`` unless ``--domain-id`` is given.
 
-Exit codes: 0 the run finished with every node healthy; 1 a node failed (the bridge or the
-monitor died or failed, a truck node died: the result is still printed, marked incomplete) or
-``--timeout`` passed; 2 bad configuration or arguments (nothing is started), or a node
-rejected a parameter; 130/143 interrupted by SIGINT/SIGTERM (the nodes are stopped with SIGINT,
-then SIGKILL after ``--kill-timeout``).
+Exit codes: 0 the run finished with every node healthy and a complete result; 1 a node failed
+(the bridge or the monitor died or failed, a truck node died: the result is still printed,
+marked incomplete), the result is incomplete (a truck dropped, steps missing, an incomplete
+crossing) or empty (no step, no 1+IM), or ``--timeout`` passed; 2 bad configuration, options
+or output paths (nothing is started), or a node rejected a parameter; 130/143 interrupted by
+SIGINT/SIGTERM (the nodes are stopped with SIGINT, then SIGKILL after ``--kill-timeout``).
 """
 
 from __future__ import annotations
@@ -33,13 +34,13 @@ import shutil
 import signal
 import subprocess
 import sys
-import tempfile
 import time
 from typing import Any, Dict, List, Optional
 
 import yaml
 
 from vbi_twin.commands.common import add_config_args, config_from_args, config_json, print_json
+from vbi_twin.commands.launch_checks import check_numbers, check_options, make_run_dir, verdict
 from vbi_twin.core.config import VbiConfig, with_overrides
 from vbi_twin.core.errors import ConfigError
 from vbi_twin.core.slots import MAX_AXLES
@@ -264,13 +265,7 @@ def plan_nodes(cfg: VbiConfig, args: argparse.Namespace, run_dir: Path) -> List[
     if not 1 <= args.trucks <= len(names):
         raise ConfigError('--trucks', args.trucks, f'an integer in [1, {len(names)}] (one '
                                                    'vehicle at least per truck node)')
-    for key, value in (('--rate', args.rate), ('--truck-timeout', args.truck_timeout),
-                       ('--start-timeout', args.start_timeout),
-                       ('--impact-limit', args.impact_limit),
-                       ('--stall-timeout', args.stall_timeout),
-                       ('--kill-timeout', args.kill_timeout)):
-        if not (math.isfinite(value) and value > 0):
-            raise ConfigError(key, value, 'a number > 0')
+    check_numbers(args)
     common = {'executor': args.executor}
     bridge = NodeSpec(BRIDGE, 'bridge_node', {
         **common, 'heartbeat_file': str(run_dir / f'{BRIDGE}.alive'),
@@ -552,6 +547,7 @@ def collect_result(cfg: VbiConfig, nodes: List[NodeSpec], args: argparse.Namespa
         'rejected': br.get('rejected', {}),
         'monitor_rejected': mon.get('rejected', {}),
         'gap_steps': mon.get('gap_steps'),
+        'problems': mon.get('problems', []),
         'traffic': next((t for t in (_read(s.result_file).get('traffic') for s in nodes
                                      if s.module == 'truck_node') if t), None),
         'steps_planned': br.get('steps_planned'),
@@ -637,11 +633,11 @@ def warm_kernels(cfg: VbiConfig, args: argparse.Namespace) -> None:
 
 def cmd_launch(args: argparse.Namespace) -> int:
     """Run the live twin and print its result."""
+    check_options(args)
     cfg = traffic_config(resolve_config(args), args)
     warm_kernels(cfg, args)
     keep = args.run_dir is not None
-    run_dir = Path(args.run_dir).resolve() if keep else Path(tempfile.mkdtemp(
-        prefix='vbi_twin_launch_'))
+    run_dir = Path(args.run_dir).resolve() if keep else make_run_dir()
     run_dir.mkdir(parents=True, exist_ok=True)
     try:
         nodes = plan_nodes(cfg, args, run_dir)
@@ -657,6 +653,8 @@ def cmd_launch(args: argparse.Namespace) -> int:
                 rc, reason = supervise(nodes, args, stop)
             finally:
                 stop_nodes(nodes, args.kill_timeout)
+        rc, reason = verdict(rc, reason, _read(next(s.result_file for s in nodes
+                                                    if s.name == MONITOR)))
         _status(args, reason)
         res = collect_result(cfg, nodes, args, rc, reason)
         if args.json:

@@ -1,0 +1,206 @@
+"""
+What ``vbi-twin launch`` checks before it starts a node, and how it judges the run at the end.
+
+- :func:`check_options`: the numeric options and every output path (``--record``, ``--rrd``,
+  ``--crossings``, ``--out``), so that a bad one ends the command with one line and exit code 2
+  before any process starts (a node would otherwise fail on it mid-run).
+- :func:`verdict`: a run that finished but whose result is incomplete (a truck dropped, steps
+  missing, an incomplete crossing) or empty (no step, no 1+IM) is a failure, exit code 1, and
+  the status says why.
+- :func:`make_run_dir`: the launcher's private directory under the temporary directory holds
+  the launcher's pid (and the process's start time); the directories of launchers that are
+  gone (killed with SIGKILL, which no clean-up survives) are removed at the next start.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+from pathlib import Path
+import shutil
+import tempfile
+from typing import Any, Dict, Optional, Tuple
+
+from vbi_twin.core.errors import ConfigError
+
+#: Prefix of the launcher's private directories under the temporary directory.
+RUN_DIR_PREFIX = 'vbi_twin_launch_'
+#: File of a private directory that names its launcher: ``PID START_TIME``.
+OWNER_FILE = 'launcher.pid'
+
+#: Options that must be finite and > 0.
+POSITIVE = ('rate', 'truck_timeout', 'start_timeout', 'impact_limit', 'stall_timeout',
+            'kill_timeout')
+
+
+def _option(dest: str) -> str:
+    return '--' + dest.replace('_', '-')
+
+
+def check_numbers(args: argparse.Namespace) -> None:
+    """
+    Check the numeric options of ``launch``.
+
+    Raises
+    ------
+    ConfigError
+        For a value that is NaN, infinite or out of range.
+
+    """
+    for dest in POSITIVE:
+        value = getattr(args, dest, None)
+        if value is not None and not (math.isfinite(value) and value > 0):
+            raise ConfigError(_option(dest), value, 'a number > 0')
+    timeout = getattr(args, 'timeout', None)
+    if timeout is not None and not (math.isfinite(timeout) and timeout >= 0):
+        raise ConfigError('--timeout', timeout, 'a number of seconds >= 0 (0: none)')
+    duration = getattr(args, 'duration', None)
+    if duration is not None and not (math.isfinite(duration) and duration > 0):
+        raise ConfigError('--duration', duration, 'a number of seconds > 0')
+    for dest in ('trucks', 'slots', 'max_axles'):
+        value = getattr(args, dest, None)
+        if value is not None and value < 1:
+            raise ConfigError(_option(dest), value, 'an integer >= 1')
+
+
+def _writable_parent(option: str, path: Path) -> None:
+    parent = path.parent
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    if not parent.is_dir():
+        raise ConfigError(option, str(path), f'a path that can be written ({parent} is not a '
+                                             'directory)')
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise ConfigError(option, str(path), f'a path that can be written ({parent} is not '
+                                             'writable)')
+
+
+def check_output_file(option: str, path: str, suffix: str = '') -> None:
+    """
+    Check that the file ``path`` can be created or written (``suffix``: the name's ending).
+
+    Raises
+    ------
+    ConfigError
+        For a directory, a path under a file, an unwritable place or a wrong ending.
+
+    """
+    p = Path(path)
+    if suffix and not p.name.endswith(suffix):
+        raise ConfigError(option, path, f'a file name ending in {suffix}')
+    if p.is_dir() or path.endswith(os.sep):
+        raise ConfigError(option, path, 'a file (it is a directory)')
+    if p.exists():
+        if not os.access(p, os.W_OK):
+            raise ConfigError(option, path, 'a file that can be written (permission denied)')
+        return
+    _writable_parent(option, p)
+
+
+def check_output_dir(option: str, path: str) -> None:
+    """
+    Check that the directory ``path`` exists and can be written, or can be created.
+
+    Raises
+    ------
+    ConfigError
+        For an existing file, or a place that cannot be written.
+
+    """
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise ConfigError(option, path, 'a directory (it is a file)')
+    if p.is_dir():
+        if not os.access(p, os.W_OK | os.X_OK):
+            raise ConfigError(option, path, 'a directory that can be written')
+        return
+    _writable_parent(option, p)
+
+
+def check_options(args: argparse.Namespace) -> None:
+    """
+    Check the numbers and the output paths of ``launch``, before anything starts.
+
+    Raises
+    ------
+    ConfigError
+        For the first bad option.
+
+    """
+    check_numbers(args)
+    if getattr(args, 'record', None):
+        check_output_file('--record', args.record)
+    if getattr(args, 'rrd', None):
+        check_output_file('--rrd', args.rrd, '.rrd')
+    if getattr(args, 'crossings', None):
+        check_output_file('--crossings', args.crossings)
+    if getattr(args, 'out', None):
+        check_output_dir('--out', args.out)
+
+
+def verdict(rc: int, reason: str, monitor: Dict[str, Any]) -> Tuple[int, str]:
+    """
+    Judge a run from the supervisor's ``(exit code, reason)`` and the monitor's result.
+
+    A run the supervisor calls finished (0) fails (1) when the monitor wrote no result, or a
+    result that is empty (no step, or no 1+IM) or incomplete (its ``problems``).
+
+    Returns
+    -------
+    (int, str)
+        Exit code and status text.
+
+    """
+    if rc != 0:
+        return rc, reason
+    if not monitor:
+        return 1, 'finished, but the monitor wrote no result'
+    problems = list(monitor.get('problems') or [])
+    if not problems and not monitor.get('complete'):
+        problems = ['the monitor marked it incomplete']
+    if not monitor.get('steps') or monitor.get('impact_factor') is None:
+        why = problems or ['no 1+IM (no static deflection at midspan)']
+        return 1, 'finished, but the result is empty: ' + '; '.join(why)
+    if problems:
+        return 1, 'finished, but the result is incomplete: ' + '; '.join(problems)
+    return rc, reason
+
+
+def _start_time(pid: int) -> Optional[str]:
+    """Start time of process ``pid`` (clock ticks since boot; None: no such process)."""
+    try:
+        stat = Path(f'/proc/{pid}/stat').read_text()
+    except OSError:
+        return None
+    return stat.rsplit(')', 1)[-1].split()[19]
+
+
+def clean_stale_run_dirs(base: Optional[Path] = None) -> int:
+    """
+    Remove the private directories of launchers that are gone; return how many.
+
+    Only a directory whose ``launcher.pid`` names a process that no longer runs (or another
+    process under a reused pid) is removed.
+    """
+    base = Path(base or tempfile.gettempdir())
+    removed = 0
+    for d in base.glob(RUN_DIR_PREFIX + '*'):
+        try:
+            pid_text, _, started = (d / OWNER_FILE).read_text().strip().partition(' ')
+            pid = int(pid_text)
+        except (OSError, ValueError):
+            continue                     # not ours, or still being made
+        if pid == os.getpid() or _start_time(pid) == started:
+            continue
+        shutil.rmtree(d, ignore_errors=True)
+        removed += not d.exists()
+    return removed
+
+
+def make_run_dir(base: Optional[Path] = None) -> Path:
+    """Create the launcher's private directory (owned by this process), after the clean-up."""
+    clean_stale_run_dirs(base)
+    d = Path(tempfile.mkdtemp(prefix=RUN_DIR_PREFIX, dir=str(base) if base else None))
+    (d / OWNER_FILE).write_text(f'{os.getpid()} {_start_time(os.getpid()) or ""}\n')
+    return d
