@@ -45,8 +45,9 @@ def bad_options(tmp):
         ['--stall-timeout', 'inf'],
         ['--duration', '-3'],
         ['--slots', '0'],
-    ] + ([] if os.geteuid() == 0 else [['--record', str(locked / 'run.mcap')],
-                                        ['--out', str(locked / 'out')]])
+    ] + ([] if os.geteuid() == 0 else [
+        ['--record', str(locked / 'run.mcap')],      # an unwritable place
+        ['--out', str(locked / 'out')]])
 
 
 def test_bad_options_and_output_paths_end_before_any_node_starts(tmp_path, capsys, no_start):
@@ -68,7 +69,7 @@ def test_good_output_paths_pass_the_checks(tmp_path, capsys, no_start):
         cli.main(argv)
 
 
-# --- the verdict on a finished run ---------------------------------------------------------------
+# --- the verdict on a finished run ---------------------------------------------------------
 GOOD = {'steps': 2894, 'impact_factor': 1.04, 'complete': True, 'problems': []}
 
 
@@ -94,7 +95,7 @@ def test_finished_run_with_an_incomplete_or_empty_result_fails_and_says_why():
         143, 'interrupted by SIGTERM: stopping the nodes')
 
 
-# --- the private run directory ---------------------------------------------------------------------
+# --- the private run directory -------------------------------------------------------------
 def test_run_dirs_of_launchers_that_are_gone_are_removed_at_the_next_start(tmp_path):
     gone = subprocess.Popen(['true'])
     gone.wait()
