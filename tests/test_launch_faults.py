@@ -114,3 +114,25 @@ def test_run_dirs_of_launchers_that_are_gone_are_removed_at_the_next_start(tmp_p
     assert not stale.exists() and not reused.exists() and foreign.is_dir()
     # a live launcher's directory stays (this process: its start time matches)
     assert clean_stale_run_dirs(tmp_path) == 0 and mine.is_dir()
+
+
+def test_text_result_of_a_stopped_run_prints_without_a_traceback(capsys):
+    nothing = {'median': None, 'p99': None, 'max': None, 'n': 0}
+    res = {'impact_factor': 1.03, 'impact_factor_moment': None, 'deck_midspan_min_m': -0.002,
+           't_deck_midspan_min_s': 1.2, 'deck_midspan_static_min_m': -0.0019,
+           'contact_force_min_N': 1e5, 'contact_force_max_N': 2e5, 'lift_off': False,
+           'steps': 900, 'wall_s': 2.5,
+           'twin': {'mode': 'realtime', 'status': 'interrupted by SIGINT: stopping the nodes',
+                    'complete': False, 'realtime_factor': None, 'round_trip_ms': nothing,
+                    'lag_ms': nothing, 'exchange_lag_ms': nothing, 'steps_per_exchange': 20,
+                    'steps_exchanged': 880, 'dropped': [], 'rejected': {},
+                    'crossings': [{'index': 0, 'start_s': 0.2, 'end_s': 0.9,
+                                   'impact_factor': None, 'vehicles': ['truck'],
+                                   'complete': False, 'applied_end_s': 0.9,
+                                   'incomplete_reason': 'the run ended during the crossing'}]}}
+    launch._print_text(res, 1.33)
+    out = capsys.readouterr().out
+    assert 'crossing 0: 0.200 .. 0.900 s, 1+IM n/a (truck) INCOMPLETE (the run ended during the ' \
+        'crossing; 1+IM up to 0.900 s)' in out
+    assert 'x real time' in out and out.rstrip().endswith(
+        'status: interrupted by SIGINT: stopping the nodes (incomplete)')

@@ -8,6 +8,8 @@ directly; nothing is spun.
 """
 
 import csv
+import importlib
+import json
 import time
 from pathlib import Path
 
@@ -16,7 +18,7 @@ import pytest
 
 rclpy = pytest.importorskip('rclpy')
 
-from vbi_twin.commands.launch import MONITOR, NodeSpec, write_params  # noqa: E402
+from vbi_twin.commands.launch import BRIDGE, MONITOR, NodeSpec, write_params  # noqa: E402
 from vbi_twin.core.config import VbiConfig, VehicleConfig  # noqa: E402
 from vbi_twin.core.model import build_model  # noqa: E402
 from vbi_twin.core.simulate import simulate  # noqa: E402
@@ -40,22 +42,22 @@ class _Capture:
 
 
 @pytest.fixture
-def monitor(tmp_path, ros_domain_id):
-    """Return a factory of monitor nodes built in this process (destroyed at the end)."""
+def twin_node(tmp_path, ros_domain_id):
+    """Return a factory of twin nodes built in this process (destroyed at the end)."""
     made = []
 
-    def make(cfg, **settings):
-        result = tmp_path / f'monitor{len(made)}.json'
-        spec = NodeSpec(MONITOR, 'monitor_node', {'result_file': str(result), **settings},
-                        str(result))
+    def make(module, name, cfg, capture=True, **settings):
+        result = tmp_path / f'{name}{len(made)}.json'
+        spec = NodeSpec(name, module, {'result_file': str(result), **settings}, str(result))
         params = write_params(cfg, [spec], tmp_path / f'params{len(made)}.yaml')
         if rclpy.ok():
             rclpy.shutdown()
-        rclpy.init(args=['monitor', '--ros-args', '--params-file', str(params),
-                         '-r', f'__node:={MONITOR}'])
-        from vbi_twin.nodes.monitor_node import MonitorNode
-        node = MonitorNode()
-        node.pub_diag = _Capture()
+        rclpy.init(args=[name, '--ros-args', '--params-file', str(params),
+                         '-r', f'__node:={name}'])
+        cls = {'monitor_node': 'MonitorNode', 'bridge_node': 'BridgeNode'}[module]
+        node = getattr(importlib.import_module(f'vbi_twin.nodes.{module}'), cls)()
+        if capture:
+            node.pub_diag = _Capture()
         made.append(node)
         return node
 
@@ -64,6 +66,12 @@ def monitor(tmp_path, ros_domain_id):
         node.destroy_node()
     if rclpy.ok():
         rclpy.shutdown()
+
+
+@pytest.fixture
+def monitor(twin_node):
+    """Return a factory of monitor nodes (``make(cfg, **settings)``)."""
+    return lambda cfg, **settings: twin_node('monitor_node', MONITOR, cfg, **settings)
 
 
 def rows_of(res):
@@ -251,3 +259,41 @@ def test_end_of_run_is_not_held_back_by_the_monitors_own_diagnostics(monitor):
         time.sleep(0.02)
     assert node.done and time.monotonic() - t0 < 1.0
     assert node.sinks == []                         # closed
+
+
+# --- stopping (SIGINT/SIGTERM shut the context down) ---------------------------------------------
+def test_a_node_stopped_while_starting_ends_quietly(capfd, ros_domain_id):
+    from std_msgs.msg import Float64
+    from vbi_twin.nodes.runtime import run
+
+    def factory():
+        node = rclpy.create_node('vbi_stopping')
+        rclpy.try_shutdown()            # what rclpy's signal handler does meanwhile
+        node.create_publisher(Float64, '/vbi/x', 10)      # rclpy raises RCLError
+
+    assert run(factory, 'test_node', ['test_node']) == 0
+    err = capfd.readouterr().err
+    assert 'Traceback' not in err and 'FATAL' not in err and 'Error' not in err, err
+    assert len(err.strip().splitlines()) <= 1
+
+
+def test_stopped_monitor_and_bridge_write_their_results_without_errors(twin_node, capfd):
+    cfg = VbiConfig()
+    res = simulate(cfg, build_model(cfg))
+    msgs = blocks_of(*rows_of(res))
+    mon = twin_node('monitor_node', MONITOR, cfg, capture=False)
+    for msg in msgs[:len(msgs) // 2]:
+        mon._on_steps(msg)              # queued: the drain comes with the stop
+    rclpy.shutdown()
+    mon.finish(interrupted=True)
+    out = json.loads(Path(mon.settings['result_file']).read_text())
+    assert out['steps'] == len(msgs) // 2 * ROWS - 1 and not out['complete']
+    assert 'the run did not finish' in out['problems']
+    bridge = twin_node('bridge_node', BRIDGE, cfg, capture=False)
+    n = len(bridge.ids)
+    bridge.block.add(0, np.zeros(sb.X0 - 1), np.zeros(n), np.zeros(n))
+    rclpy.shutdown()
+    bridge.finish(interrupted=True)
+    assert Path(bridge.settings['result_file']).is_file()
+    err = capfd.readouterr().err
+    assert 'ERROR' not in err and 'Failed' not in err and 'Traceback' not in err, err

@@ -570,13 +570,18 @@ def collect_result(cfg: VbiConfig, nodes: List[NodeSpec], args: argparse.Namespa
     return out
 
 
+def _num(value: Any, fmt: str = '.3f') -> str:
+    """Format a number of the result, or 'n/a' (a node that wrote none, e.g. stopped)."""
+    return format(value, fmt) if isinstance(value, (int, float)) else 'n/a'
+
+
 def _print_text(res: Dict[str, Any], limit: float) -> None:
     tw = res['twin']
     lines = []
     if res.get('impact_factor') is not None:
         lines += [
             f'1+IM (deflection)        {res["impact_factor"]:.4f}   (limit {limit:g})',
-            f'1+IM (moment)            {res["impact_factor_moment"]:.4f}',
+            f'1+IM (moment)            {_num(res["impact_factor_moment"], ".4f")}',
             f'deck midspan min         {res["deck_midspan_min_m"] * 1e3:.4f} mm at '
             f'{res["t_deck_midspan_min_s"]:.3f} s (static '
             f'{res["deck_midspan_static_min_m"] * 1e3:.4f} mm)',
@@ -586,27 +591,32 @@ def _print_text(res: Dict[str, Any], limit: float) -> None:
         ]
         for c in tw['crossings']:
             lines.append(f'crossing {c["index"]}: {c["start_s"]:.3f} .. {c["end_s"]:.3f} s, '
-                         f'1+IM {c["impact_factor"]:.4f} ({", ".join(c["vehicles"])})'
-                         + ('' if c['complete'] else ' INCOMPLETE'))
-    else:
+                         f'1+IM {_num(c["impact_factor"], ".4f")} ({", ".join(c["vehicles"])})'
+                         + ('' if c['complete'] else
+                            f' INCOMPLETE ({c.get("incomplete_reason")}; 1+IM up to '
+                            f'{_num(c.get("applied_end_s"))} s)'))
+    elif res.get('steps') is None:
         lines.append('no result from the monitor')
+    else:
+        lines.append('no 1+IM (no static deflection at midspan)')
     rt = tw.get('round_trip_ms') or {}
     if res.get('steps') is not None and res.get('wall_s'):
         per = tw.get('steps_per_exchange') or 1
         lines.append(f'{tw["mode"]}: {res["steps"]} steps in {res["wall_s"]:.3f} s wall '
-                     f'({tw["realtime_factor"]:.2f} x real time), '
+                     f'({_num(tw.get("realtime_factor"), ".2f")} x real time), '
                      f'{tw.get("steps_exchanged")} with trucks on the corridor; '
                      + (f'{per} steps per exchange; ' if per > 1 else '')
                      + 'surface -> truck -> bridge round trip median '
-                     f'{rt.get("median", float("nan")):.3f} ms, p99 '
-                     f'{rt.get("p99", float("nan")):.3f} ms')
-    if tw.get('lag_ms'):
-        lines.append(f'lag behind the wall clock: median {tw["lag_ms"]["median"]:.3f} ms, '
-                     f'p99 {tw["lag_ms"]["p99"]:.3f} ms, worst {tw["lag_ms"]["max"]:.3f} ms')
+                     f'{_num(rt.get("median"))} ms, p99 {_num(rt.get("p99"))} ms')
+    lag = tw.get('lag_ms') or {}
+    if lag.get('n'):
+        lines.append(f'lag behind the wall clock: median {_num(lag.get("median"))} ms, '
+                     f'p99 {_num(lag.get("p99"))} ms, worst {_num(lag.get("max"))} ms')
         ex = tw.get('exchange_lag_ms')
         if ex and (tw.get('steps_per_exchange') or 1) > 1:
-            lines.append(f'  of the last step of each exchange: median {ex["median"]:.3f} ms, '
-                         f'p99 {ex["p99"]:.3f} ms, worst {ex["max"]:.3f} ms')
+            lines.append(f'  of the last step of each exchange: median '
+                         f'{_num(ex.get("median"))} ms, p99 {_num(ex.get("p99"))} ms, worst '
+                         f'{_num(ex.get("max"))} ms')
     for d in tw['dropped']:
         lines.append(f'dropped truck {d["truck"]} after step {d["last_step"]}: {d["reason"]}')
     rej = {k: v for k, v in tw['rejected'].items() if v}

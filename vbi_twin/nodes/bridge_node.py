@@ -799,10 +799,11 @@ class BridgeNode(TwinNode):
     def finish(self, interrupted: bool) -> None:
         """Write the result file when the run stopped early (interrupted or failed)."""
         if interrupted or self.failed:
-            try:
-                self._send_block()       # the steps taken reach the monitor
-            except Exception as exc:  # noqa: BLE001 - still write the result
-                self.get_logger().error(f'sending the last steps: {exc}')
+            if self.context.ok():        # (stopped by a signal: the context is shut down)
+                try:
+                    self._send_block()   # the steps taken reach the monitor
+                except Exception as exc:  # noqa: BLE001 - still write the result
+                    self.get_logger().error(f'sending the last steps: {exc}')
             self.write_result(self.stats())
 
 

@@ -649,7 +649,7 @@ class MonitorNode(TwinNode):
         self.crossings.append(entry)
         self._publish(self.pub_if_crossing, m.IMPACT_CROSSING, value, c.end * self.dt)
         text_msg = String(data=json.dumps(entry))
-        self.pub_crossings.publish(text_msg)
+        self._send(self.pub_crossings, text_msg)
         if self.sinks:
             self._to_sinks(m.CROSSINGS, text_msg, c.end * self.dt, own=True)
         if self.crossings_csv is not None:
@@ -668,9 +668,13 @@ class MonitorNode(TwinNode):
             self.get_logger().info(text)
         self._publish_diagnostics()
 
+    def _send(self, pub: Any, msg: Any) -> None:
+        if self.context.ok():            # (once stopped, what is still processed is only kept)
+            pub.publish(msg)
+
     def _publish(self, pub, topic: str, value: float, t: float) -> None:
         msg = Float64(data=float(value))
-        pub.publish(msg)
+        self._send(pub, msg)
         if self.sinks:
             self._to_sinks(topic, msg, t, own=True)
 
@@ -711,7 +715,8 @@ class MonitorNode(TwinNode):
         self._write_history()
         self.write_result(res)
         self._publish_diagnostics()
-        self.pub_diag.wait_for_all_acked(timeout=duration(0.5))
+        if self.context.ok():
+            self.pub_diag.wait_for_all_acked(timeout=duration(0.5))
         self.t_finalized = time.monotonic()
         self._settle_sinks()
 
@@ -872,7 +877,7 @@ class MonitorNode(TwinNode):
         status = m.diagnostic(f'{self.get_name()}: impact factor', HARDWARE_ID, level,
                               head + ('; ' + '; '.join(problems) if problems else ''), values)
         msg = m.diagnostic_array(m.step_stamp(max(self.next_k - 1, 0), self.dt), [status])
-        self.pub_diag.publish(msg)
+        self._send(self.pub_diag, msg)
         if self.sinks:
             self._to_sinks(m.DIAGNOSTICS, msg, m.stamp_seconds(msg.header.stamp), own=True)
 

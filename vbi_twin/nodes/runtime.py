@@ -225,13 +225,23 @@ def run(factory: Callable[[], TwinNode], program: str,
     except VbiError as exc:
         logger.fatal(str(exc))
         rc = 1
+    except Exception:
+        if rclpy.ok():
+            raise
+        # SIGINT/SIGTERM shut the context down while the node was being built: a stop on
+        # request (rclpy raises from whatever it was doing then)
+        interrupted = True
+        logger.info('stopped while starting')
     finally:
         if node is not None:
             try:
                 node.finish(interrupted)
             except Exception as exc:  # noqa: BLE001 - report and still shut down cleanly
-                logger.error(f'while finishing: {exc}')
-                rc = rc or 1
+                if interrupted and not rclpy.ok():
+                    logger.info(f'stopped: {exc}')
+                else:
+                    logger.error(f'while finishing: {exc}')
+                    rc = rc or 1
             node.destroy_node()
         rclpy.try_shutdown()
     return rc
