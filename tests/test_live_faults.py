@@ -54,7 +54,8 @@ def twin_node(tmp_path, ros_domain_id):
             rclpy.shutdown()
         rclpy.init(args=[name, '--ros-args', '--params-file', str(params),
                          '-r', f'__node:={name}'])
-        cls = {'monitor_node': 'MonitorNode', 'bridge_node': 'BridgeNode'}[module]
+        cls = {'monitor_node': 'MonitorNode', 'bridge_node': 'BridgeNode',
+               'truck_node': 'TruckNode'}[module]
         node = getattr(importlib.import_module(f'vbi_twin.nodes.{module}'), cls)()
         if capture:
             node.pub_diag = _Capture()
@@ -297,3 +298,13 @@ def test_stopped_monitor_and_bridge_write_their_results_without_errors(twin_node
     assert Path(bridge.settings['result_file']).is_file()
     err = capfd.readouterr().err
     assert 'ERROR' not in err and 'Failed' not in err and 'Traceback' not in err, err
+
+
+def test_truck_names_the_topic_of_a_rejected_surface_block(twin_node, capfd):
+    from std_msgs.msg import Float64MultiArray
+    truck = twin_node('truck_node', 'vbi_truck_0', VbiConfig(), vehicle_subset=['truck'])
+    truck.registered = True
+    truck._on_surface_block(Float64MultiArray(data=[1.0, 2.0]))      # no layout: malformed
+    assert sum(truck.rejected.values()) == 1
+    err = capfd.readouterr().err
+    assert 'rejected a message on /vbi/surface/block: ' in err, err

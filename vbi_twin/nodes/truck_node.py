@@ -271,11 +271,11 @@ class TruckNode(TwinNode):
             self._loads_sent = np.array(loads, copy=True)
             self._loads_k = k
 
-    def _reject(self, err: m.Rejected) -> None:
+    def _reject(self, err: m.Rejected, topic: str) -> None:
         self.rejected[err.reason] += 1
         n = sum(self.rejected.values())
         if n <= 20 or n % 1000 == 0:
-            self.get_logger().warning(f'rejected a message on {m.SURFACE}: {err} ({n} so far)')
+            self.get_logger().warning(f'rejected a message on {topic}: {err} ({n} so far)')
 
     def _on_surface(self, raw: bytes) -> None:
         if not self.registered or self.dropped:
@@ -289,7 +289,7 @@ class TruckNode(TwinNode):
             if k != self.k + 1:
                 raise m.Rejected(m.OUT_OF_ORDER, f'surface for step {k}, expected {self.k + 1}')
         except m.Rejected as err:
-            self._reject(err)
+            self._reject(err, m.SURFACE)
             return
         idx = self._index.get(msg.name)
         if idx is None:
@@ -325,7 +325,7 @@ class TruckNode(TwinNode):
                                                  f'{k0 + blk.surf.shape[0] - 1}, expected '
                                                  f'{self.k + 1} .. {e}')
         except m.Rejected as err:
-            self._reject(err)
+            self._reject(err, m.SURFACE_BLOCK)
             return
         key = blk.axles.tobytes()
         idx = self._index.get(key)
