@@ -8,8 +8,12 @@ Recording benchmarks: MCAP write cost per message and ``to-rrd`` of a 60 s sessi
    and running 1+IM at 1 kHz, three shapes at 50 Hz), made by repeating the case-study
    crossing, converted with :func:`mcap_to_rrd` (the issue asks for under 10 s).
 
-Usage: ``.venv/bin/python benchmarks/bench_record.py [--seconds 60] [--json]``.
-The recording overhead on the live lockstep twin is measured by the nodes' benchmark.
+3. The recording overhead of the live twin: the lockstep case study launched with and without
+   ``--record``, in alternating pairs (``--pairs``, default 3); per pair the ratio of the
+   launcher's whole wall time (start to exit, what a user waits for: node start-up, the run
+   and the end of the recording) and of the bridge's run alone (``wall_s``); the medians.
+
+Usage: ``.venv/bin/python benchmarks/bench_record.py [--seconds 60] [--pairs 3] [--json]``.
 """
 
 import argparse
@@ -94,26 +98,31 @@ def bench_to_rrd(tmp, seconds):
 
 
 def _launch_wall(record, tmp):
-    """Wall time (s) of a lockstep case-study launch, with or without ``--record``."""
+    """Return (launcher wall s, bridge run wall s) of a lockstep case-study launch."""
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
                ROS_DOMAIN_ID=str(100 + (os.getpid() + 53) % 101))
     env.setdefault('AMENT_PREFIX_PATH', sys.prefix)
     cmd = [sys.executable, '-m', 'vbi_twin.cli', 'launch', '--json', '--quiet']
     if record:
         cmd += ['--record', str(Path(tmp) / 'overhead.mcap')]
+    t0 = time.perf_counter()
     out = subprocess.run(['timeout', '-k', '5', '300'] + cmd, env=env, capture_output=True,
                          text=True, check=True)
-    return float(json.loads(out.stdout)['wall_s'])
+    return time.perf_counter() - t0, float(json.loads(out.stdout)['wall_s'])
 
 
 def bench_record_overhead(tmp, pairs=3):
-    """Lockstep case study with and without recording, alternating; medians of wall time."""
+    """Lockstep case study with and without recording, alternating pairs; median ratios."""
     plain, rec = [], []
     for _ in range(pairs):
         plain.append(_launch_wall(False, tmp))
         rec.append(_launch_wall(True, tmp))
-    return {'plain_s': float(np.median(plain)), 'record_s': float(np.median(rec)),
-            'ratio': float(np.median(rec) / np.median(plain)), 'pairs': pairs}
+    p, r = np.array(plain), np.array(rec)
+    return {'pairs': pairs,
+            'launch_plain_s': p[:, 0].tolist(), 'launch_record_s': r[:, 0].tolist(),
+            'run_plain_s': p[:, 1].tolist(), 'run_record_s': r[:, 1].tolist(),
+            'launch_ratio': float(np.median(r[:, 0] / p[:, 0])),
+            'run_ratio': float(np.median(r[:, 1] / p[:, 1]))}
 
 
 def main(argv=None):
@@ -123,11 +132,13 @@ def main(argv=None):
     ap.add_argument('--json', action='store_true', help='print one JSON object')
     ap.add_argument('--no-launch', action='store_true',
                     help='skip the recording overhead on the launched lockstep twin')
+    ap.add_argument('--pairs', type=int, default=3,
+                    help='launches with and without --record, alternating (default 3)')
     args = ap.parse_args(argv)
     with tempfile.TemporaryDirectory() as tmp:
         write = bench_write(tmp)
         conv = bench_to_rrd(tmp, args.seconds)
-        over = None if args.no_launch else bench_record_overhead(tmp)
+        over = None if args.no_launch else bench_record_overhead(tmp, args.pairs)
     if args.json:
         sys.stdout.write(json.dumps({'write': write, 'to_rrd': conv, 'record_overhead': over},
                                     indent=2) + '\n')
@@ -143,11 +154,14 @@ def main(argv=None):
         f'{conv["to_rrd_s"]:.2f} s (limit 10 s: '
         f'{"OK" if conv["to_rrd_s"] < 10.0 else "TOO SLOW"})\n')
     if over:
+        med = (lambda key: float(np.median(over[key])))
         sys.stdout.write(
-            f'lockstep case study launch, median of {over["pairs"]} alternating pairs: '
-            f'{over["plain_s"]:.2f} s without, {over["record_s"]:.2f} s with --record -> '
-            f'x{over["ratio"]:.2f} (limit x1.20: '
-            f'{"OK" if over["ratio"] <= 1.2 else "TOO SLOW"})\n')
+            f'lockstep case study, {over["pairs"]} alternating pairs, medians: whole launch '
+            f'{med("launch_plain_s"):.2f} s without, {med("launch_record_s"):.2f} s with '
+            f'--record -> x{over["launch_ratio"]:.2f} (target about x1.1: '
+            f'{"OK" if over["launch_ratio"] <= 1.2 else "TOO SLOW"}); the bridge\'s run '
+            f'{med("run_plain_s"):.2f} s vs {med("run_record_s"):.2f} s -> '
+            f'x{over["run_ratio"]:.2f}\n')
     return 0 if conv['to_rrd_s'] < 10.0 else 1
 
 
