@@ -286,8 +286,9 @@ def plan_nodes(cfg: VbiConfig, args: argparse.Namespace, run_dir: Path) -> List[
         sinks.append(f'mcap:{Path(args.record).resolve()}')
     if getattr(args, 'rrd', None):
         sinks.append(f'rerun:{Path(args.rrd).resolve()}')
-    # the monitor reads /vbi/steps; with sinks it also reads the per-step topics for them
-    forwarders = 1 if sinks else 0
+    # the monitor reads /vbi/steps; for the rerun sink it also reads the per-step topics (the
+    # recorder subscribes to every topic by itself)
+    forwarders = 1 if getattr(args, 'rrd', None) else 0
     bridge.settings['wait_for_midspan'] = forwarders
     nodes = [bridge]
     for i, chunk in enumerate(split_vehicles(names, args.trucks)):

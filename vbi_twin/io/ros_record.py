@@ -66,6 +66,9 @@ class TopicRecorder:
 
     """
 
+    #: It records from raw subscriptions of its own (:func:`vbi_twin.nodes.sinks.wants_messages`).
+    records_raw = True
+
     def __init__(self, node: Any, path: Any, *, topics: Sequence[tuple] = (),
                  patterns: Sequence[str] = DEFAULT_PATTERNS, discover_period_s: float = 0.5,
                  depth: int = 1000, **writer_kwargs: Any) -> None:

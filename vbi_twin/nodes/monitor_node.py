@@ -6,7 +6,8 @@ It reads, in blocks of consecutive steps from the bridge (``/vbi/steps``,
 contact forces that produced it, and evaluates the quasi-static midspan deflection and moment
 of the same deck model under the static axle loads at the same positions (influence vectors of
 :func:`vbi_twin.core.impact.influence_vectors`).  It does not read the per-step topics
-(``/vbi/midspan``, ``/vbi/axles``) unless it has sinks to pass them to.
+(``/vbi/midspan``, ``/vbi/axles``) unless it has sinks to pass them to (a recorder of raw
+samples, the ``mcap:`` sink, subscribes by itself).
 
 - Running 1+IM = max |dynamic| / max |quasi-static| since the start of the current crossing,
   on ``/vbi/impact_factor`` every ``publish_period`` (sim s).
@@ -16,6 +17,10 @@ of the same deck model under the static axle loads at the same positions (influe
   AASHTO allowance), on wheel lift-off (negative contact force), when a crossing is incomplete
   (a truck was dropped by the bridge, or steps are missing), and with the rejection counters
   and dropped trucks reported by the bridge.
+- A ``/vbi/steps`` block that starts later than the next step expected is taken: the steps in
+  between are a gap (``gap_steps``).  A crossing open at a gap or at a truck's drop keeps the
+  steps before it (:mod:`vbi_twin.nodes.crossing_state`): incomplete, never an exceedance.
+  A run with a problem (:meth:`MonitorNode.problems`) has ``complete: false`` in its result.
 
 At the end of the run (the bridge reports 'finished') the monitor writes ``result_file``: the
 same keys as ``vbi-twin crossing --json`` for the whole run, plus the crossings and the faults.
@@ -30,7 +35,6 @@ vehicle in each slot from the truck nodes' ``/vbi/traffic/vehicles`` announcemen
 
 from __future__ import annotations
 
-from pathlib import Path
 import sys
 import time
 from typing import Any, Dict, List, Optional
@@ -48,20 +52,16 @@ from vbi_twin.core.impact import influence_vectors
 from vbi_twin.core.model import build_model
 from vbi_twin.core.slots import PARK
 from vbi_twin.nodes import messages as m
+from vbi_twin.nodes import monitor_report as mr
 from vbi_twin.nodes import step_block as sb
 from vbi_twin.nodes.crossing_state import BlockSequence, Extremes, GAP, gap_reason, LATE
 from vbi_twin.nodes.params import flag, number, Setting, text
 from vbi_twin.nodes.runtime import duration, run, TwinNode
-from vbi_twin.nodes.sinks import open_sinks
+from vbi_twin.nodes.sinks import open_sinks, wants_messages
 
 HARDWARE_ID = 'vbi_twin/monitor'
 #: Positions (m) below which a slot axle counts as parked (:data:`vbi_twin.core.slots.PARK`).
 PARK_BELOW = 0.5 * PARK
-#: Columns of the ``crossings_csv`` summary.
-CROSSING_CSV_COLUMNS = ('index', 'start_s', 'end_s', 'n_vehicles', 'vehicles', 'impact_factor',
-                        'impact_factor_moment', 'exceeds_limit', 'limit', 'deck_midspan_min_m',
-                        'deck_midspan_static_min_m', 'contact_force_min_N', 'complete',
-                        'incomplete_reason', 'applied_end_s')
 #: Queued messages that trigger a drain (besides the 10 ms timer).
 QUEUE = 256
 
@@ -174,7 +174,7 @@ class MonitorNode(TwinNode):
         self.crossings_csv = None
         if s['crossings_csv']:
             from vbi_twin.io.traffic import CrossingCsv
-            self.crossings_csv = CrossingCsv(s['crossings_csv'], CROSSING_CSV_COLUMNS)
+            self.crossings_csv = CrossingCsv(s['crossings_csv'], mr.CROSSING_CSV_COLUMNS)
         if self.traffic:
             self.create_subscription(String, m.TRAFFIC_VEHICLES, self._on_admission,
                                      m.STEP_QOS)
@@ -186,7 +186,7 @@ class MonitorNode(TwinNode):
         self.n_received = {m.MIDSPAN: 0, m.AXLES: 0}
         self.t_sink_msg = time.monotonic()
         self.sinks = open_sinks(self, s['sinks'])
-        if self.sinks:
+        if any(wants_messages(sink) for sink in self.sinks):
             self._subscribe_for_sinks()
         self.create_subscription(Float64MultiArray, m.STEPS, self._on_steps, m.STEP_QOS)
         self.create_subscription(DiagnosticArray, m.DIAGNOSTICS, self._on_diagnostics,
@@ -629,40 +629,20 @@ class MonitorNode(TwinNode):
             return
         if truncated:
             c.mark('the run ended during the crossing')
-        value = c.impact_factor
-        complete = c.complete
-        entry = {
-            'index': len(self.crossings),
-            'start_s': c.start * self.dt,
-            'end_s': c.end * self.dt,
-            'impact_factor': value,
-            'impact_factor_moment': c.impact_factor_moment,
-            'deck_midspan_min_m': float(c.w_min),
-            'deck_midspan_static_min_m': float(c.ws_min),
-            'contact_force_min_N': float(c.f_min) if np.isfinite(c.f_min) else None,
-            'vehicles': sorted({self._vehicle_name(v, k) for v, k in c.vehicles}),
-            'complete': complete,
-            'exceeds_limit': c.exceeds(self.limit),
-            'incomplete_reason': '; '.join(c.reasons),
-            'applied_end_s': c.window_end * self.dt,
-        }
+        entry = mr.crossing_entry(c, len(self.crossings), self.dt, self.limit,
+                                  (self._vehicle_name(v, k) for v, k in c.vehicles))
         self.crossings.append(entry)
-        self._publish(self.pub_if_crossing, m.IMPACT_CROSSING, value, c.end * self.dt)
+        self._publish(self.pub_if_crossing, m.IMPACT_CROSSING, entry['impact_factor'],
+                      c.end * self.dt)
         text_msg = String(data=json.dumps(entry))
         self._send(self.pub_crossings, text_msg)
         if self.sinks:
             self._to_sinks(m.CROSSINGS, text_msg, c.end * self.dt, own=True)
         if self.crossings_csv is not None:
-            self.crossings_csv.write({**entry, 'vehicles': ';'.join(entry['vehicles']),
-                                      'n_vehicles': len(entry['vehicles']),
-                                      'limit': self.limit})
-        note = '' if complete else (f' (incomplete: {entry["incomplete_reason"]}; taken up to '
-                                    f'{entry["applied_end_s"]:.3f} s)')
-        text = (f'crossing {entry["index"]} ({", ".join(entry["vehicles"])}): 1+IM = '
-                f'{value:.4f}{note}'
-                + (f' above the limit {self.limit:g}' if entry['exceeds_limit'] else ''))
+            self.crossings_csv.write(mr.csv_row(entry, self.limit))
+        text = mr.crossing_text(entry, self.limit)
         # rclpy fixes the severity of each call site: one site per severity
-        if entry['exceeds_limit'] or not complete:
+        if entry['exceeds_limit'] or not entry['complete']:
             self.get_logger().warning(text)
         else:
             self.get_logger().info(text)
@@ -712,7 +692,7 @@ class MonitorNode(TwinNode):
             self.get_logger().info(text)
         else:
             self.get_logger().warning(f'{text}, incomplete: {"; ".join(res["problems"])}')
-        self._write_history()
+        mr.write_history(self.settings['history_dir'], self.ids, self.history)
         self.write_result(res)
         self._publish_diagnostics()
         if self.context.ok():
@@ -788,34 +768,11 @@ class MonitorNode(TwinNode):
 
     def problems(self) -> List[str]:
         """Why the run's result is incomplete or empty (empty list: it is neither)."""
-        out = []
-        if self.bridge_failed:
-            out.append(f'the bridge failed: {self.bridge_failed}')
-        if not self.finished or self.bridge_final is None:
-            out.append('the run did not finish')
-        if self.next_k == 0:
-            out.append(f'no step received on {m.STEPS}')
-        out += [f'truck {self.names[v]} dropped after step {last}'
-                for v, last in self.dropped.items()]
-        if self.gap_steps:
-            out.append(f'{self.gap_steps} step(s) missing on {m.STEPS}')
-        incomplete = sum(1 for c in self.crossings if not c['complete'])
-        if incomplete:
-            out.append(f'{incomplete} incomplete crossing(s)')
-        return out
-
-    def _write_history(self) -> None:
-        if self.history is None or not self.history['t']:
-            return
-        d = Path(self.settings['history_dir'])
-        d.mkdir(parents=True, exist_ok=True)
-        h = {k: np.concatenate(v) for k, v in self.history.items()}
-        np.savez(d / 'histories.npz', axle_ids=np.array(self.ids), **h)
-        cols = ('t', 'deck_mid', 'deck_mid_static', 'deck_moment', 'deck_moment_static',
-                'slab1_mid', 'slab2_mid')
-        np.savetxt(d / 'midspans.csv', np.column_stack([h[c] for c in cols]), delimiter=',',
-                   fmt='%.10e', header='t_s,deck_mid_m,deck_mid_static_m,deck_moment_Nm,'
-                   'deck_moment_static_Nm,slab1_mid_m,slab2_mid_m', comments='')
+        return mr.run_problems(
+            bridge_failed=self.bridge_failed,
+            finished=self.finished and self.bridge_final is not None, steps_taken=self.next_k,
+            steps_topic=m.STEPS, gap_steps=self.gap_steps, crossings=self.crossings,
+            dropped={self.names[v]: last for v, last in self.dropped.items()})
 
     def _periodic_diagnostics(self) -> None:
         # once finished, the last status has gone out: no more traffic for the recorders
@@ -898,7 +855,7 @@ class MonitorNode(TwinNode):
                 self._drain()
             except Exception as exc:  # noqa: BLE001 - still write what there is
                 self.get_logger().error(f'while taking the last messages: {exc}')
-            self._write_history()
+            mr.write_history(self.settings['history_dir'], self.ids, self.history)
             self.write_result(self.result())
         self._close_sinks()
 

@@ -13,6 +13,8 @@ specs (e.g. ``mcap:/tmp/run.mcap``).  A scheme maps to a factory ``factory(node,
 Sink`` registered with :func:`register_sink`, or to a ``'module:callable'`` path in
 :data:`SINK_FACTORIES` imported on first use (so optional dependencies load only when used).
 The factory gets the node, so a sink can create subscriptions of its own (e.g. raw ones).
+A sink whose attribute ``records_raw`` is true records every topic from such subscriptions:
+the monitor then neither subscribes to the per-step topics for it nor decodes them.
 """
 
 from __future__ import annotations
@@ -54,6 +56,11 @@ def _resolve(scheme: str) -> Factory:
         entry = getattr(importlib.import_module(module), attr)
         SINK_FACTORIES[scheme] = entry
     return entry
+
+
+def wants_messages(sink: Any) -> bool:
+    """Whether ``sink`` needs the decoded messages (a raw recorder does not)."""
+    return not getattr(sink, 'records_raw', False)
 
 
 def open_sinks(node: Any, specs: str) -> List[Sink]:
