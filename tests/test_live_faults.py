@@ -262,6 +262,18 @@ def test_end_of_run_is_not_held_back_by_the_monitors_own_diagnostics(monitor):
     assert node.sinks == []                         # closed
 
 
+def test_sinks_close_soon_once_the_bridge_and_the_trucks_have_left(monitor):
+    cfg = VbiConfig()
+    res = simulate(cfg, build_model(cfg))
+    node = monitor(cfg, sinks='memory:', sink_settle=10.0, sink_timeout=30.0)
+    feed(node, blocks_of(*rows_of(res)), len(res.t) - 1)
+    t0 = time.monotonic()
+    while not node.done and time.monotonic() - t0 < 3.0:
+        node._poll()                                # nobody publishes steps or axles here
+        time.sleep(0.02)
+    assert node.done and time.monotonic() - t0 < 1.0
+
+
 # --- stopping (SIGINT/SIGTERM shut the context down) ---------------------------------------------
 def test_a_node_stopped_while_starting_ends_quietly(capfd, ros_domain_id):
     from std_msgs.msg import Float64

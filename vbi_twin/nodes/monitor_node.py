@@ -62,6 +62,11 @@ from vbi_twin.nodes.sinks import open_sinks, wants_messages
 HARDWARE_ID = 'vbi_twin/monitor'
 #: Positions (m) below which a slot axle counts as parked (:data:`vbi_twin.core.slots.PARK`).
 PARK_BELOW = 0.5 * PARK
+#: Topics of the bridge and the trucks: once none has a publisher, their nodes have exited
+#: (each waits until its readers acknowledged every sample first).
+WRITERS = (m.STEPS, m.MIDSPAN, m.AXLES, m.AXLES_BLOCK)
+#: Wall s without a message after which the sinks close once the writers have left.
+SETTLE_GONE = 0.1
 #: Queued messages that trigger a drain (besides the 10 ms timer).
 QUEUE = 256
 
@@ -88,7 +93,8 @@ class MonitorNode(TwinNode):
         Setting('finish_grace', 30.0, "wall s without progress, once the bridge has reported "
                 "'finished', after which the missing steps are given up", number(0.0)),
         Setting('sink_settle', 1.0, 'wall s without a new message after which the sinks are '
-                'closed at the end of a run (what is still in flight gets recorded)',
+                'closed at the end of a run (what is still in flight gets recorded; 0.1 s '
+                'once the bridge and the trucks have exited)',
                 number(0.0)),
         Setting('sink_timeout', 30.0, 'wall s at most that the end of a run waits for the '
                 'sinks to settle', number(0.0)),
@@ -710,6 +716,9 @@ class MonitorNode(TwinNode):
         behind = any(getattr(s, 'counts', {}).get(topic, n) < n for s in self.sinks
                      for topic, n in self.n_received.items())
         settle = self.settings['sink_settle']
+        if self.sinks and not behind and idle >= min(settle, SETTLE_GONE) \
+                and not any(self.count_publishers(t) for t in WRITERS):
+            settle = 0.0                 # the writers left, after their readers had it all
         if self.sinks and (idle < settle or behind) \
                 and now - self.t_finalized < self.settings['sink_timeout']:
             return
