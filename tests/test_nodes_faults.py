@@ -275,6 +275,12 @@ def test_killed_truck_is_dropped_and_the_run_goes_on(ros_domain_id, tmp_path):
     assert res['steps'] == tw['steps_planned']          # the bridge went on to the end
     assert not tw['complete']
     assert tw['crossings'] and not tw['crossings'][0]['complete']
+    # an incomplete crossing is no exceedance: its 1+IM is taken up to the drop
+    c = tw['crossings'][0]
+    assert not c['exceeds_limit'] and 'truck second dropped after step' in c['incomplete_reason']
+    dt = res['config']['solver']['dt']
+    assert c['applied_end_s'] == pytest.approx(tw['dropped'][0]['last_step'] * dt)
+    assert c['impact_factor'] < 1.33
     assert tw['nodes']['vbi_truck_0']['exit_code'] == 0
     assert not any(alive(n['pid']) for n in tw['nodes'].values())
 
