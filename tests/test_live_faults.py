@@ -10,6 +10,9 @@ directly; nothing is spun.
 import csv
 import importlib
 import json
+import os
+import signal
+import threading
 import time
 from pathlib import Path
 
@@ -320,3 +323,33 @@ def test_truck_names_the_topic_of_a_rejected_surface_block(twin_node, capfd):
     assert sum(truck.rejected.values()) == 1
     err = capfd.readouterr().err
     assert 'rejected a message on /vbi/surface/block: ' in err, err
+
+
+def _params(tmp_path, name, module, cfg, **settings):
+    result = tmp_path / f'{name}.json'
+    spec = NodeSpec(name, module, {'result_file': str(result), **settings}, str(result))
+    params = write_params(cfg, [spec], tmp_path / f'{name}.yaml')
+    return result, [name, '--ros-args', '--params-file', str(params), '-r', f'__node:={name}']
+
+
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_stops_a_running_node_quietly(tmp_path, ros_domain_id, capfd, sig):
+    from vbi_twin.nodes.monitor_node import MonitorNode
+    from vbi_twin.nodes.runtime import run
+    if rclpy.ok():
+        rclpy.shutdown()
+    result, argv = _params(tmp_path, MONITOR, 'monitor_node', VbiConfig())
+    # the monitor waits for a bridge that never comes: the signal ends it
+    timer = threading.Timer(2.0, os.kill, (os.getpid(), sig))
+    timer.start()
+    t0 = time.monotonic()
+    try:
+        rc = run(MonitorNode, 'monitor_node', argv)
+    finally:
+        timer.cancel()
+    assert rc == 0 and time.monotonic() - t0 < 30.0
+    out = json.loads(result.read_text())
+    assert not out['complete'] and 'the run did not finish' in out['problems']
+    err = capfd.readouterr().err
+    assert 'Traceback' not in err and 'ERROR' not in err and 'Failed' not in err, err
+    assert signal.getsignal(sig) is not None          # the handlers were put back

@@ -16,7 +16,9 @@ Exit codes: 0 the run finished with every node healthy and a complete result; 1 
 marked incomplete), the result is incomplete (a truck dropped, steps missing, an incomplete
 crossing) or empty (no step, no 1+IM), or ``--timeout`` passed; 2 bad configuration, options
 or output paths (nothing is started), or a node rejected a parameter; 130/143 interrupted by
-SIGINT/SIGTERM (the nodes are stopped with SIGINT, then SIGKILL after ``--kill-timeout``).
+SIGINT/SIGTERM.  Nodes are stopped with SIGTERM (a node then finishes: it writes its result
+and exits 0; one still importing its modules just ends), then SIGKILL after
+``--kill-timeout``.
 """
 
 from __future__ import annotations
@@ -132,7 +134,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help='wall s without a heartbeat after which the bridge or the monitor '
                         'counts as hung: the run is stopped with exit code 1 (default 20)')
     p.add_argument('--kill-timeout', type=float, default=5.0, metavar='S',
-                   help='wall s between SIGINT and SIGKILL when stopping nodes (default 5)')
+                   help='wall s between SIGTERM and SIGKILL when stopping nodes (default 5)')
     p.add_argument('--log-level', default='info',
                    choices=('debug', 'info', 'warn', 'error', 'fatal'),
                    help='log level of the nodes (default info)')
@@ -378,10 +380,15 @@ def start_node(spec: NodeSpec, params: Path, env: Dict[str, str],
 
 
 def stop_nodes(nodes: List[NodeSpec], kill_timeout: float) -> None:
-    """SIGINT every running node (its process group), SIGKILL what is left after the timeout."""
+    """
+    SIGTERM every running node (its process group), SIGKILL what is left after the timeout.
+
+    SIGTERM rather than SIGINT: a node still importing its modules (Python's default SIGINT
+    action raises KeyboardInterrupt there) ends without a traceback.
+    """
     alive = [s for s in nodes if s.proc is not None and s.proc.poll() is None]
     for s in alive:
-        _signal_group(s.proc, signal.SIGINT)
+        _signal_group(s.proc, signal.SIGTERM)
     deadline = time.monotonic() + kill_timeout
     for s in alive:
         try:

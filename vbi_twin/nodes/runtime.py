@@ -8,6 +8,9 @@ cross-process round trip, which bounds the lockstep speed); ``executor: single``
 ``SingleThreadedExecutor``.  The ``MultiThreadedExecutor`` is not offered: it collapses with a
 1 kHz ``/clock`` and sim-time timers.
 
+SIGINT and SIGTERM stop a node: its loop ends, it writes its result file and exits 0, with
+at most one line of log (``stopped``).
+
 Exit codes: 0 done or stopped on request, 1 a failure at run time, 2 a bad parameter.
 """
 
@@ -18,6 +21,7 @@ import json
 import logging
 import os
 from pathlib import Path
+import signal
 import sys
 import tempfile
 import time
@@ -27,6 +31,7 @@ import rclpy
 from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 
 from vbi_twin.core.config import VbiConfig
 from vbi_twin.core.errors import ConfigError, VbiError
@@ -190,11 +195,44 @@ def run(factory: Callable[[], TwinNode], program: str,
 
     """
     logger = rclpy.logging.get_logger(program)
-    try:
-        rclpy.init(args=args if args is not None else sys.argv)
-    except Exception as exc:  # noqa: BLE001 - rcl reports bad --ros-args as a generic error
-        logger.fatal(f'cannot start: {exc}')
-        return 2
+    with _StopOnSignal() as stop:
+        try:
+            rclpy.init(args=args if args is not None else sys.argv,
+                       signal_handler_options=SignalHandlerOptions.NO)
+        except Exception as exc:  # noqa: BLE001 - rcl reports bad --ros-args as a generic error
+            logger.fatal(f'cannot start: {exc}')
+            return 2
+        return _run_node(factory, logger, stop)
+
+
+class _StopOnSignal:
+    """
+    SIGINT/SIGTERM end the node's loop after the callback running; it then finishes.
+
+    The context stays valid until the node has finished (its last messages go out, no
+    callback fails on a shut-down context).  A signal that comes while the node is being built
+    (kernels, model) is kept: the node stops once built.  A second signal shuts the context
+    down, which ends a wait for a lagging reader too.
+    """
+
+    def __enter__(self) -> '_StopOnSignal':
+        self.signum = 0
+        self._old = {sig: signal.signal(sig, self._handle)
+                     for sig in (signal.SIGINT, signal.SIGTERM)}
+        return self
+
+    def _handle(self, signum: int, frame: Any) -> None:
+        if self.signum:
+            rclpy.try_shutdown()
+        self.signum = signum
+
+    def __exit__(self, *exc: Any) -> None:
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
+
+
+def _run_node(factory: Callable[[], TwinNode], logger: Any, stop: _StopOnSignal) -> int:
+    """Build the node and spin it (rclpy initialised) until done or stopped; exit code."""
     node: Optional[TwinNode] = None
     rc = 0
     interrupted = False
@@ -205,7 +243,7 @@ def run(factory: Callable[[], TwinNode], program: str,
         gc.freeze()
         executor = make_executor(node.settings['executor'])
         executor.add_node(node)
-        while not node.done and rclpy.ok():
+        while not node.done and rclpy.ok() and not stop.signum:
             # executor timers drift (the EventsExecutor's by ~0.2 %); wall-clock deadlines
             # (realtime pacing) are kept by the spin timeout instead
             due = node.deadline()
@@ -217,6 +255,8 @@ def run(factory: Callable[[], TwinNode], program: str,
                 node.on_deadline()
         interrupted = not node.done
         rc = node.exit_code
+        if interrupted:
+            logger.info('stopped')
     except ConfigError as exc:
         logger.fatal(f'bad parameter: {exc}')
         rc = 2
@@ -228,10 +268,9 @@ def run(factory: Callable[[], TwinNode], program: str,
     except Exception:
         if rclpy.ok():
             raise
-        # SIGINT/SIGTERM shut the context down while the node was being built: a stop on
-        # request (rclpy raises from whatever it was doing then)
+        # a second signal shut the context down: rclpy raises from whatever the node was doing
         interrupted = True
-        logger.info('stopped while starting')
+        logger.info('stopped' if node is not None else 'stopped while starting')
     finally:
         if node is not None:
             try:
