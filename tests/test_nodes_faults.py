@@ -308,6 +308,10 @@ def test_interrupt_stops_every_node(ros_domain_id):
     assert not any(alive(p) for p in pids.values())
     # the monitor wrote what it had: a partial, unfinished run
     assert res is not None and not res['twin']['complete']
+    # every node stopped quietly: no traceback, no FATAL, no failed publish; each exited 0
+    for bad in ('Traceback', '[FATAL]', '[ERROR]', 'Failed to publish'):
+        assert bad not in err, err
+    assert all(n['exit_code'] == 0 for n in res['twin']['nodes'].values()), res['twin']['nodes']
 
 
 def test_hung_bridge_is_detected_and_everything_stopped(ros_domain_id):
