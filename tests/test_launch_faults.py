@@ -13,7 +13,8 @@ import pytest
 from vbi_twin import cli
 from vbi_twin.commands import launch
 from vbi_twin.commands.launch_checks import (clean_stale_run_dirs, make_run_dir, OWNER_FILE,
-                                             RUN_DIR_PREFIX, verdict)
+                                             RUN_DIR_PREFIX)
+from vbi_twin.commands.launch_result import print_text, verdict
 
 
 @pytest.fixture
@@ -130,7 +131,7 @@ def test_text_result_of_a_stopped_run_prints_without_a_traceback(capsys):
                                    'impact_factor': None, 'vehicles': ['truck'],
                                    'complete': False, 'applied_end_s': 0.9,
                                    'incomplete_reason': 'the run ended during the crossing'}]}}
-    launch._print_text(res, 1.33)
+    print_text(res, 1.33)
     out = capsys.readouterr().out
     assert 'crossing 0: 0.200 .. 0.900 s, 1+IM n/a (truck) INCOMPLETE (the run ended during the ' \
         'crossing; 1+IM up to 0.900 s)' in out

@@ -27,7 +27,6 @@ import argparse
 import ctypes
 import dataclasses
 from dataclasses import dataclass
-import json
 import math
 import os
 from pathlib import Path
@@ -41,8 +40,10 @@ from typing import Any, Dict, List, Optional
 
 import yaml
 
-from vbi_twin.commands.common import add_config_args, config_from_args, config_json, print_json
-from vbi_twin.commands.launch_checks import check_numbers, check_options, make_run_dir, verdict
+from vbi_twin.commands.common import add_config_args, config_from_args, print_json
+from vbi_twin.commands.launch_checks import check_numbers, check_options, make_run_dir
+from vbi_twin.commands.launch_result import (  # noqa: F401 - SUMMARY_KEYS: re-exported
+    BRIDGE, collect_result, MONITOR, print_text, read_json, SUMMARY_KEYS, verdict)
 from vbi_twin.core.config import VbiConfig, with_overrides
 from vbi_twin.core.errors import ConfigError
 from vbi_twin.core.slots import MAX_AXLES
@@ -52,13 +53,6 @@ from vbi_twin.io.config import from_params, to_params
 #: the launcher does not import rclpy).
 TRAFFIC_RECORDS = '/vbi/traffic/records'
 
-#: Keys of ``vbi-twin crossing --json`` (kept equal to Result.summary(); checked by the tests).
-SUMMARY_KEYS = ('impact_factor', 'impact_factor_moment', 'deck_midspan_min_m',
-                'deck_midspan_static_min_m', 't_deck_midspan_min_s', 'deck_moment_max_Nm',
-                'deck_moment_static_max_Nm', 'slab1_midspan_min_m', 'slab2_midspan_min_m',
-                'contact_force_min_N', 'contact_force_max_N', 'lift_off', 'steps', 'iterations',
-                'wall_s')
-BRIDGE, MONITOR = 'vbi_bridge', 'vbi_monitor'
 _NAME = re.compile(r'^[A-Za-z][A-Za-z0-9_]*$')
 #: Wall seconds the monitor may take to finish after the bridge.
 FINISH_TIMEOUT = 90.0
@@ -527,113 +521,6 @@ def _await_exit(nodes: List[NodeSpec], timeout: float) -> None:
         s.exit_code = s.proc.returncode
 
 
-def _read(path: str) -> Dict[str, Any]:
-    try:
-        return json.loads(Path(path).read_text())
-    except (OSError, ValueError):
-        return {}
-
-
-def collect_result(cfg: VbiConfig, nodes: List[NodeSpec], args: argparse.Namespace,
-                   rc: int, reason: str) -> Dict[str, Any]:
-    """Assemble the printed result: the crossing keys from the monitor, then ``twin``."""
-    by = {s.name: s for s in nodes}
-    mon = _read(by[MONITOR].result_file)
-    br = _read(by[BRIDGE].result_file)
-    out: Dict[str, Any] = {k: mon.get(k) for k in SUMMARY_KEYS}
-    out['wall_s'] = br.get('wall_s')
-    out['config'] = config_json(cfg)
-    out['twin'] = {
-        'mode': args.mode,
-        'rate': args.rate if args.mode == 'realtime' else None,
-        'exit_code': rc,
-        'status': reason,
-        'complete': bool(mon.get('complete')) and rc == 0,
-        'crossings': mon.get('crossings', []),
-        'lift_off_events': mon.get('lift_off_events', []),
-        'dropped': br.get('dropped', []),
-        'rejected': br.get('rejected', {}),
-        'monitor_rejected': mon.get('rejected', {}),
-        'gap_steps': mon.get('gap_steps'),
-        'problems': mon.get('problems', []),
-        'traffic': next((t for t in (_read(s.result_file).get('traffic') for s in nodes
-                                     if s.module == 'truck_node') if t), None),
-        'steps_planned': br.get('steps_planned'),
-        'realtime_factor': br.get('realtime_factor'),
-        'round_trip_ms': br.get('round_trip_ms'),
-        'steps_exchanged': br.get('steps_exchanged'),
-        'silent_truck_waits': br.get('silent_truck_waits'),
-        'lag_ms': br.get('lag_ms'),
-        'exchange_lag_ms': br.get('exchange_lag_ms'),
-        'late_steps': br.get('late_steps'),
-        'steps_per_exchange': br.get('steps_per_exchange'),
-        'truck_nodes': {s.name: s.settings.get('vehicle_subset') for s in nodes
-                        if s.module == 'truck_node'},
-        'nodes': {s.name: {'pid': s.pid, 'exit_code': s.exit_code,
-                           'cpu_s': _read(s.result_file).get('cpu_s')} for s in nodes},
-        'ros_domain_id': os.environ.get('ROS_DOMAIN_ID') if args.domain_id is None
-        else str(args.domain_id),
-        'discovery_range': args.discovery,
-    }
-    return out
-
-
-def _num(value: Any, fmt: str = '.3f') -> str:
-    """Format a number of the result, or 'n/a' (a node that wrote none, e.g. stopped)."""
-    return format(value, fmt) if isinstance(value, (int, float)) else 'n/a'
-
-
-def _print_text(res: Dict[str, Any], limit: float) -> None:
-    tw = res['twin']
-    lines = []
-    if res.get('impact_factor') is not None:
-        lines += [
-            f'1+IM (deflection)        {res["impact_factor"]:.4f}   (limit {limit:g})',
-            f'1+IM (moment)            {_num(res["impact_factor_moment"], ".4f")}',
-            f'deck midspan min         {res["deck_midspan_min_m"] * 1e3:.4f} mm at '
-            f'{res["t_deck_midspan_min_s"]:.3f} s (static '
-            f'{res["deck_midspan_static_min_m"] * 1e3:.4f} mm)',
-            f'contact force            {res["contact_force_min_N"] / 1e3:.2f} .. '
-            f'{res["contact_force_max_N"] / 1e3:.2f} kN'
-            + ('   WHEEL LIFT-OFF' if res['lift_off'] else ''),
-        ]
-        for c in tw['crossings']:
-            lines.append(f'crossing {c["index"]}: {c["start_s"]:.3f} .. {c["end_s"]:.3f} s, '
-                         f'1+IM {_num(c["impact_factor"], ".4f")} ({", ".join(c["vehicles"])})'
-                         + ('' if c['complete'] else
-                            f' INCOMPLETE ({c.get("incomplete_reason")}; 1+IM up to '
-                            f'{_num(c.get("applied_end_s"))} s)'))
-    elif res.get('steps') is None:
-        lines.append('no result from the monitor')
-    else:
-        lines.append('no 1+IM (no static deflection at midspan)')
-    rt = tw.get('round_trip_ms') or {}
-    if res.get('steps') is not None and res.get('wall_s'):
-        per = tw.get('steps_per_exchange') or 1
-        lines.append(f'{tw["mode"]}: {res["steps"]} steps in {res["wall_s"]:.3f} s wall '
-                     f'({_num(tw.get("realtime_factor"), ".2f")} x real time), '
-                     f'{tw.get("steps_exchanged")} with trucks on the corridor; '
-                     + (f'{per} steps per exchange; ' if per > 1 else '')
-                     + 'surface -> truck -> bridge round trip median '
-                     f'{_num(rt.get("median"))} ms, p99 {_num(rt.get("p99"))} ms')
-    lag = tw.get('lag_ms') or {}
-    if lag.get('n'):
-        lines.append(f'lag behind the wall clock: median {_num(lag.get("median"))} ms, '
-                     f'p99 {_num(lag.get("p99"))} ms, worst {_num(lag.get("max"))} ms')
-        ex = tw.get('exchange_lag_ms')
-        if ex and (tw.get('steps_per_exchange') or 1) > 1:
-            lines.append(f'  of the last step of each exchange: median '
-                         f'{_num(ex.get("median"))} ms, p99 {_num(ex.get("p99"))} ms, worst '
-                         f'{_num(ex.get("max"))} ms')
-    for d in tw['dropped']:
-        lines.append(f'dropped truck {d["truck"]} after step {d["last_step"]}: {d["reason"]}')
-    rej = {k: v for k, v in tw['rejected'].items() if v}
-    if rej:
-        lines.append('rejected messages: ' + ', '.join(f'{k} {v}' for k, v in rej.items()))
-    lines.append(f'status: {tw["status"]}' + ('' if tw['complete'] else ' (incomplete)'))
-    sys.stdout.write('\n'.join(lines) + '\n')
-
-
 def warm_kernels(cfg: VbiConfig, args: argparse.Namespace) -> None:
     """
     Compile the numerical kernels into numba's cache once, before the nodes start.
@@ -671,14 +558,14 @@ def cmd_launch(args: argparse.Namespace) -> int:
                 rc, reason = supervise(nodes, args, stop)
             finally:
                 stop_nodes(nodes, args.kill_timeout)
-        rc, reason = verdict(rc, reason, _read(next(s.result_file for s in nodes
-                                                    if s.name == MONITOR)))
+        rc, reason = verdict(rc, reason, read_json(next(s.result_file for s in nodes
+                                                        if s.name == MONITOR)))
         _status(args, reason)
         res = collect_result(cfg, nodes, args, rc, reason)
         if args.json:
             print_json(res)
         else:
-            _print_text(res, args.impact_limit)
+            print_text(res, args.impact_limit)
         return rc
     finally:
         if not keep:

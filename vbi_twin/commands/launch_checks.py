@@ -1,12 +1,9 @@
 """
-What ``vbi-twin launch`` checks before it starts a node, and how it judges the run at the end.
+What ``vbi-twin launch`` checks before it starts a node; its private run directory.
 
 - :func:`check_options`: the numeric options and every output path (``--record``, ``--rrd``,
   ``--crossings``, ``--out``), so that a bad one ends the command with one line and exit code 2
   before any process starts (a node would otherwise fail on it mid-run).
-- :func:`verdict`: a run that finished but whose result is incomplete (a truck dropped, steps
-  missing, an incomplete crossing) or empty (no step, no 1+IM) is a failure, exit code 1, and
-  the status says why.
 - :func:`make_run_dir`: the launcher's private directory under the temporary directory holds
   the launcher's pid (and the process's start time); the directories of launchers that are
   gone (killed with SIGKILL, which no clean-up survives) are removed at the next start.
@@ -20,7 +17,7 @@ import os
 from pathlib import Path
 import shutil
 import tempfile
-from typing import Any, Dict, Optional, Tuple
+from typing import Optional
 
 from vbi_twin.core.errors import ConfigError
 
@@ -137,34 +134,6 @@ def check_options(args: argparse.Namespace) -> None:
         check_output_file('--crossings', args.crossings)
     if getattr(args, 'out', None):
         check_output_dir('--out', args.out)
-
-
-def verdict(rc: int, reason: str, monitor: Dict[str, Any]) -> Tuple[int, str]:
-    """
-    Judge a run from the supervisor's ``(exit code, reason)`` and the monitor's result.
-
-    A run the supervisor calls finished (0) fails (1) when the monitor wrote no result, or a
-    result that is empty (no step, or no 1+IM) or incomplete (its ``problems``).
-
-    Returns
-    -------
-    (int, str)
-        Exit code and status text.
-
-    """
-    if rc != 0:
-        return rc, reason
-    if not monitor:
-        return 1, 'finished, but the monitor wrote no result'
-    problems = list(monitor.get('problems') or [])
-    if not problems and not monitor.get('complete'):
-        problems = ['the monitor marked it incomplete']
-    if not monitor.get('steps') or monitor.get('impact_factor') is None:
-        why = problems or ['no 1+IM (no static deflection at midspan)']
-        return 1, 'finished, but the result is empty: ' + '; '.join(why)
-    if problems:
-        return 1, 'finished, but the result is incomplete: ' + '; '.join(problems)
-    return rc, reason
 
 
 def _start_time(pid: int) -> Optional[str]:
