@@ -119,13 +119,25 @@ def window_if(res, a, b):
 
 # --- the block sequence and the event extremes ------------------------------------------------
 def test_block_sequence_takes_later_blocks_across_a_gap():
-    seq = BlockSequence()
+    seq = BlockSequence(last=200)
     assert seq.take(0, 20) == (TAKE, 0)
     assert seq.take(60, 20) == (GAP, 20)           # 20 .. 59 missing
-    assert seq.take(40, 20) == (LATE, 80)          # overtaken: refused
-    assert seq.take(80, 5) == (TAKE, 80)
+    assert seq.passable(20) is None                # not confirmed yet
+    assert seq.take(40, 20) == (LATE, 80)          # not the start of the gap: refused
+    assert seq.take(80, 5) == (TAKE, 80)           # continues: the gap is confirmed
     assert seq.gaps == {20: 60} and seq.next == 85
-    assert seq.pop_gap(20) == 60 and seq.pop_gap(20) is None
+    assert seq.passable(20) == 60 and seq.passable(20) is None
+    assert seq.take(190, 20) == (LATE, 85)         # beyond the run's last step
+
+
+def test_block_sequence_a_stray_later_block_costs_only_its_own_steps():
+    seq = BlockSequence(last=10**6)
+    assert seq.take(0, 20) == (TAKE, 0)
+    assert seq.take(5000, 20) == (GAP, 20)         # a stray block far ahead
+    for k0 in range(20, 5000, 20):                 # the real ones fill the gap
+        assert seq.take(k0, 20) == (TAKE, 5020)
+    assert seq.gaps == {} and seq.passable(20) is None
+    assert seq.take(5000, 20)[0] == LATE and seq.take(5020, 20)[0] == TAKE
 
 
 def test_frozen_event_keeps_the_steps_before_the_fault():

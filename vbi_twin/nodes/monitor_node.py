@@ -141,7 +141,7 @@ class MonitorNode(TwinNode):
         self.mid: Dict[int, tuple] = {}
         # /vbi/steps blocks are queued by the callback and handled by the drain
         self.q_steps: List[Float64MultiArray] = []
-        self.blocks = BlockSequence()    # the step the next block should start with, gaps
+        self.blocks = BlockSequence(model.n_steps)    # the next step expected, the gaps
         # step -> [x, f (all axles, NaN: not in the model), number of vehicles in the model]
         self.ax: Dict[int, list] = {}
         self.next_k = 0
@@ -275,8 +275,8 @@ class MonitorNode(TwinNode):
             k0 = int(rows[0, 0])
             verdict, expected = self.blocks.take(k0, len(rows))
             if verdict == LATE:
-                raise m.Rejected(m.OUT_OF_ORDER, f'steps from {k0}, expected {expected} or '
-                                                 'later')
+                raise m.Rejected(m.OUT_OF_ORDER, f'steps {k0}..{k0 + len(rows) - 1}, expected '
+                                                 f'{expected} or later, up to {self.blocks.last}')
         except m.Rejected as err:
             self._reject(err, m.STEPS)
             return
@@ -427,10 +427,12 @@ class MonitorNode(TwinNode):
                 after = self.blocks.gaps.get(k)
                 if after is None or (self.traffic and after - 1 > self.plan_k and not force):
                     break
+                after = self.blocks.passable(k, final=force or self.bridge_final is not None)
+                if after is None:
+                    break                # (until a further block confirms the gap)
                 if block:
                     self._block(block)
                     block = []
-                del self.blocks.gaps[k]
                 self._skip_gap(k, after)
                 continue
             if self.traffic:
