@@ -275,6 +275,12 @@ def test_killed_truck_is_dropped_and_the_run_goes_on(ros_domain_id, tmp_path):
     assert res['steps'] == tw['steps_planned']          # the bridge went on to the end
     assert not tw['complete']
     assert tw['crossings'] and not tw['crossings'][0]['complete']
+    # an incomplete crossing is no exceedance: its 1+IM is taken up to the drop
+    c = tw['crossings'][0]
+    assert not c['exceeds_limit'] and 'truck second dropped after step' in c['incomplete_reason']
+    dt = res['config']['solver']['dt']
+    assert c['applied_end_s'] == pytest.approx(tw['dropped'][0]['last_step'] * dt)
+    assert c['impact_factor'] < 1.33
     assert tw['nodes']['vbi_truck_0']['exit_code'] == 0
     assert not any(alive(n['pid']) for n in tw['nodes'].values())
 
@@ -302,6 +308,10 @@ def test_interrupt_stops_every_node(ros_domain_id):
     assert not any(alive(p) for p in pids.values())
     # the monitor wrote what it had: a partial, unfinished run
     assert res is not None and not res['twin']['complete']
+    # every node stopped quietly: no traceback, no FATAL, no failed publish; each exited 0
+    for bad in ('Traceback', '[FATAL]', '[ERROR]', 'Failed to publish'):
+        assert bad not in err, err
+    assert all(n['exit_code'] == 0 for n in res['twin']['nodes'].values()), res['twin']['nodes']
 
 
 def test_hung_bridge_is_detected_and_everything_stopped(ros_domain_id):

@@ -11,11 +11,14 @@ Every process gets ``ROS_AUTOMATIC_DISCOVERY_RANGE`` from ``--discovery`` (defau
 whatever the environment says: widening discovery must be asked for) and the inherited
 ``ROS_DOMAIN_ID`` unless ``--domain-id`` is given.
 
-Exit codes: 0 the run finished with every node healthy; 1 a node failed (the bridge or the
-monitor died or failed, a truck node died: the result is still printed, marked incomplete) or
-``--timeout`` passed; 2 bad configuration or arguments (nothing is started), or a node
-rejected a parameter; 130/143 interrupted by SIGINT/SIGTERM (the nodes are stopped with SIGINT,
-then SIGKILL after ``--kill-timeout``).
+Exit codes: 0 the run finished with every node healthy and a complete result; 1 a node failed
+(the bridge or the monitor died or failed, a truck node died: the result is still printed,
+marked incomplete), the result is incomplete (a truck dropped, steps missing, an incomplete
+crossing) or empty (no step, no 1+IM), or ``--timeout`` passed; 2 bad configuration, options
+or output paths (nothing is started), or a node rejected a parameter; 130/143 interrupted by
+SIGINT/SIGTERM.  Nodes are stopped with SIGTERM (a node then finishes: it writes its result
+and exits 0; one still importing its modules just ends), then SIGKILL after
+``--kill-timeout``.
 """
 
 from __future__ import annotations
@@ -24,7 +27,6 @@ import argparse
 import ctypes
 import dataclasses
 from dataclasses import dataclass
-import json
 import math
 import os
 from pathlib import Path
@@ -33,13 +35,15 @@ import shutil
 import signal
 import subprocess
 import sys
-import tempfile
 import time
 from typing import Any, Dict, List, Optional
 
 import yaml
 
-from vbi_twin.commands.common import add_config_args, config_from_args, config_json, print_json
+from vbi_twin.commands.common import add_config_args, config_from_args, print_json
+from vbi_twin.commands.launch_checks import check_numbers, check_options, make_run_dir
+from vbi_twin.commands.launch_result import (  # noqa: F401 - SUMMARY_KEYS: re-exported
+    BRIDGE, collect_result, MONITOR, print_text, read_json, SUMMARY_KEYS, verdict)
 from vbi_twin.core.config import VbiConfig, with_overrides
 from vbi_twin.core.errors import ConfigError
 from vbi_twin.core.slots import MAX_AXLES
@@ -49,13 +53,6 @@ from vbi_twin.io.config import from_params, to_params
 #: the launcher does not import rclpy).
 TRAFFIC_RECORDS = '/vbi/traffic/records'
 
-#: Keys of ``vbi-twin crossing --json`` (kept equal to Result.summary(); checked by the tests).
-SUMMARY_KEYS = ('impact_factor', 'impact_factor_moment', 'deck_midspan_min_m',
-                'deck_midspan_static_min_m', 't_deck_midspan_min_s', 'deck_moment_max_Nm',
-                'deck_moment_static_max_Nm', 'slab1_midspan_min_m', 'slab2_midspan_min_m',
-                'contact_force_min_N', 'contact_force_max_N', 'lift_off', 'steps', 'iterations',
-                'wall_s')
-BRIDGE, MONITOR = 'vbi_bridge', 'vbi_monitor'
 _NAME = re.compile(r'^[A-Za-z][A-Za-z0-9_]*$')
 #: Wall seconds the monitor may take to finish after the bridge.
 FINISH_TIMEOUT = 90.0
@@ -131,7 +128,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help='wall s without a heartbeat after which the bridge or the monitor '
                         'counts as hung: the run is stopped with exit code 1 (default 20)')
     p.add_argument('--kill-timeout', type=float, default=5.0, metavar='S',
-                   help='wall s between SIGINT and SIGKILL when stopping nodes (default 5)')
+                   help='wall s between SIGTERM and SIGKILL when stopping nodes (default 5)')
     p.add_argument('--log-level', default='info',
                    choices=('debug', 'info', 'warn', 'error', 'fatal'),
                    help='log level of the nodes (default info)')
@@ -264,13 +261,7 @@ def plan_nodes(cfg: VbiConfig, args: argparse.Namespace, run_dir: Path) -> List[
     if not 1 <= args.trucks <= len(names):
         raise ConfigError('--trucks', args.trucks, f'an integer in [1, {len(names)}] (one '
                                                    'vehicle at least per truck node)')
-    for key, value in (('--rate', args.rate), ('--truck-timeout', args.truck_timeout),
-                       ('--start-timeout', args.start_timeout),
-                       ('--impact-limit', args.impact_limit),
-                       ('--stall-timeout', args.stall_timeout),
-                       ('--kill-timeout', args.kill_timeout)):
-        if not (math.isfinite(value) and value > 0):
-            raise ConfigError(key, value, 'a number > 0')
+    check_numbers(args)
     common = {'executor': args.executor}
     bridge = NodeSpec(BRIDGE, 'bridge_node', {
         **common, 'heartbeat_file': str(run_dir / f'{BRIDGE}.alive'),
@@ -291,8 +282,9 @@ def plan_nodes(cfg: VbiConfig, args: argparse.Namespace, run_dir: Path) -> List[
         sinks.append(f'mcap:{Path(args.record).resolve()}')
     if getattr(args, 'rrd', None):
         sinks.append(f'rerun:{Path(args.rrd).resolve()}')
-    # the monitor reads /vbi/steps; with sinks it also reads the per-step topics for them
-    forwarders = 1 if sinks else 0
+    # the monitor reads /vbi/steps; for the rerun sink it also reads the per-step topics (the
+    # recorder subscribes to every topic by itself)
+    forwarders = 1 if getattr(args, 'rrd', None) else 0
     bridge.settings['wait_for_midspan'] = forwarders
     nodes = [bridge]
     for i, chunk in enumerate(split_vehicles(names, args.trucks)):
@@ -382,10 +374,15 @@ def start_node(spec: NodeSpec, params: Path, env: Dict[str, str],
 
 
 def stop_nodes(nodes: List[NodeSpec], kill_timeout: float) -> None:
-    """SIGINT every running node (its process group), SIGKILL what is left after the timeout."""
+    """
+    SIGTERM every running node (its process group), SIGKILL what is left after the timeout.
+
+    SIGTERM rather than SIGINT: a node still importing its modules (Python's default SIGINT
+    action raises KeyboardInterrupt there) ends without a traceback.
+    """
     alive = [s for s in nodes if s.proc is not None and s.proc.poll() is None]
     for s in alive:
-        _signal_group(s.proc, signal.SIGINT)
+        _signal_group(s.proc, signal.SIGTERM)
     deadline = time.monotonic() + kill_timeout
     for s in alive:
         try:
@@ -524,102 +521,6 @@ def _await_exit(nodes: List[NodeSpec], timeout: float) -> None:
         s.exit_code = s.proc.returncode
 
 
-def _read(path: str) -> Dict[str, Any]:
-    try:
-        return json.loads(Path(path).read_text())
-    except (OSError, ValueError):
-        return {}
-
-
-def collect_result(cfg: VbiConfig, nodes: List[NodeSpec], args: argparse.Namespace,
-                   rc: int, reason: str) -> Dict[str, Any]:
-    """Assemble the printed result: the crossing keys from the monitor, then ``twin``."""
-    by = {s.name: s for s in nodes}
-    mon = _read(by[MONITOR].result_file)
-    br = _read(by[BRIDGE].result_file)
-    out: Dict[str, Any] = {k: mon.get(k) for k in SUMMARY_KEYS}
-    out['wall_s'] = br.get('wall_s')
-    out['config'] = config_json(cfg)
-    out['twin'] = {
-        'mode': args.mode,
-        'rate': args.rate if args.mode == 'realtime' else None,
-        'exit_code': rc,
-        'status': reason,
-        'complete': bool(mon.get('complete')) and rc == 0,
-        'crossings': mon.get('crossings', []),
-        'lift_off_events': mon.get('lift_off_events', []),
-        'dropped': br.get('dropped', []),
-        'rejected': br.get('rejected', {}),
-        'monitor_rejected': mon.get('rejected', {}),
-        'gap_steps': mon.get('gap_steps'),
-        'traffic': next((t for t in (_read(s.result_file).get('traffic') for s in nodes
-                                     if s.module == 'truck_node') if t), None),
-        'steps_planned': br.get('steps_planned'),
-        'realtime_factor': br.get('realtime_factor'),
-        'round_trip_ms': br.get('round_trip_ms'),
-        'steps_exchanged': br.get('steps_exchanged'),
-        'silent_truck_waits': br.get('silent_truck_waits'),
-        'lag_ms': br.get('lag_ms'),
-        'exchange_lag_ms': br.get('exchange_lag_ms'),
-        'late_steps': br.get('late_steps'),
-        'steps_per_exchange': br.get('steps_per_exchange'),
-        'truck_nodes': {s.name: s.settings.get('vehicle_subset') for s in nodes
-                        if s.module == 'truck_node'},
-        'nodes': {s.name: {'pid': s.pid, 'exit_code': s.exit_code,
-                           'cpu_s': _read(s.result_file).get('cpu_s')} for s in nodes},
-        'ros_domain_id': os.environ.get('ROS_DOMAIN_ID') if args.domain_id is None
-        else str(args.domain_id),
-        'discovery_range': args.discovery,
-    }
-    return out
-
-
-def _print_text(res: Dict[str, Any], limit: float) -> None:
-    tw = res['twin']
-    lines = []
-    if res.get('impact_factor') is not None:
-        lines += [
-            f'1+IM (deflection)        {res["impact_factor"]:.4f}   (limit {limit:g})',
-            f'1+IM (moment)            {res["impact_factor_moment"]:.4f}',
-            f'deck midspan min         {res["deck_midspan_min_m"] * 1e3:.4f} mm at '
-            f'{res["t_deck_midspan_min_s"]:.3f} s (static '
-            f'{res["deck_midspan_static_min_m"] * 1e3:.4f} mm)',
-            f'contact force            {res["contact_force_min_N"] / 1e3:.2f} .. '
-            f'{res["contact_force_max_N"] / 1e3:.2f} kN'
-            + ('   WHEEL LIFT-OFF' if res['lift_off'] else ''),
-        ]
-        for c in tw['crossings']:
-            lines.append(f'crossing {c["index"]}: {c["start_s"]:.3f} .. {c["end_s"]:.3f} s, '
-                         f'1+IM {c["impact_factor"]:.4f} ({", ".join(c["vehicles"])})'
-                         + ('' if c['complete'] else ' INCOMPLETE'))
-    else:
-        lines.append('no result from the monitor')
-    rt = tw.get('round_trip_ms') or {}
-    if res.get('steps') is not None and res.get('wall_s'):
-        per = tw.get('steps_per_exchange') or 1
-        lines.append(f'{tw["mode"]}: {res["steps"]} steps in {res["wall_s"]:.3f} s wall '
-                     f'({tw["realtime_factor"]:.2f} x real time), '
-                     f'{tw.get("steps_exchanged")} with trucks on the corridor; '
-                     + (f'{per} steps per exchange; ' if per > 1 else '')
-                     + 'surface -> truck -> bridge round trip median '
-                     f'{rt.get("median", float("nan")):.3f} ms, p99 '
-                     f'{rt.get("p99", float("nan")):.3f} ms')
-    if tw.get('lag_ms'):
-        lines.append(f'lag behind the wall clock: median {tw["lag_ms"]["median"]:.3f} ms, '
-                     f'p99 {tw["lag_ms"]["p99"]:.3f} ms, worst {tw["lag_ms"]["max"]:.3f} ms')
-        ex = tw.get('exchange_lag_ms')
-        if ex and (tw.get('steps_per_exchange') or 1) > 1:
-            lines.append(f'  of the last step of each exchange: median {ex["median"]:.3f} ms, '
-                         f'p99 {ex["p99"]:.3f} ms, worst {ex["max"]:.3f} ms')
-    for d in tw['dropped']:
-        lines.append(f'dropped truck {d["truck"]} after step {d["last_step"]}: {d["reason"]}')
-    rej = {k: v for k, v in tw['rejected'].items() if v}
-    if rej:
-        lines.append('rejected messages: ' + ', '.join(f'{k} {v}' for k, v in rej.items()))
-    lines.append(f'status: {tw["status"]}' + ('' if tw['complete'] else ' (incomplete)'))
-    sys.stdout.write('\n'.join(lines) + '\n')
-
-
 def warm_kernels(cfg: VbiConfig, args: argparse.Namespace) -> None:
     """
     Compile the numerical kernels into numba's cache once, before the nodes start.
@@ -637,11 +538,11 @@ def warm_kernels(cfg: VbiConfig, args: argparse.Namespace) -> None:
 
 def cmd_launch(args: argparse.Namespace) -> int:
     """Run the live twin and print its result."""
+    check_options(args)
     cfg = traffic_config(resolve_config(args), args)
     warm_kernels(cfg, args)
     keep = args.run_dir is not None
-    run_dir = Path(args.run_dir).resolve() if keep else Path(tempfile.mkdtemp(
-        prefix='vbi_twin_launch_'))
+    run_dir = Path(args.run_dir).resolve() if keep else make_run_dir()
     run_dir.mkdir(parents=True, exist_ok=True)
     try:
         nodes = plan_nodes(cfg, args, run_dir)
@@ -657,12 +558,14 @@ def cmd_launch(args: argparse.Namespace) -> int:
                 rc, reason = supervise(nodes, args, stop)
             finally:
                 stop_nodes(nodes, args.kill_timeout)
+        rc, reason = verdict(rc, reason, read_json(next(s.result_file for s in nodes
+                                                        if s.name == MONITOR)))
         _status(args, reason)
         res = collect_result(cfg, nodes, args, rc, reason)
         if args.json:
             print_json(res)
         else:
-            _print_text(res, args.impact_limit)
+            print_text(res, args.impact_limit)
         return rc
     finally:
         if not keep:

@@ -6,7 +6,8 @@ It reads, in blocks of consecutive steps from the bridge (``/vbi/steps``,
 contact forces that produced it, and evaluates the quasi-static midspan deflection and moment
 of the same deck model under the static axle loads at the same positions (influence vectors of
 :func:`vbi_twin.core.impact.influence_vectors`).  It does not read the per-step topics
-(``/vbi/midspan``, ``/vbi/axles``) unless it has sinks to pass them to.
+(``/vbi/midspan``, ``/vbi/axles``) unless it has sinks to pass them to (a recorder of raw
+samples, the ``mcap:`` sink, subscribes by itself).
 
 - Running 1+IM = max |dynamic| / max |quasi-static| since the start of the current crossing,
   on ``/vbi/impact_factor`` every ``publish_period`` (sim s).
@@ -16,6 +17,10 @@ of the same deck model under the static axle loads at the same positions (influe
   AASHTO allowance), on wheel lift-off (negative contact force), when a crossing is incomplete
   (a truck was dropped by the bridge, or steps are missing), and with the rejection counters
   and dropped trucks reported by the bridge.
+- A ``/vbi/steps`` block that starts later than the next step expected is taken: the steps in
+  between are a gap (``gap_steps``).  A crossing open at a gap or at a truck's drop keeps the
+  steps before it (:mod:`vbi_twin.nodes.crossing_state`): incomplete, never an exceedance.
+  A run with a problem (:meth:`MonitorNode.problems`) has ``complete: false`` in its result.
 
 At the end of the run (the bridge reports 'finished') the monitor writes ``result_file``: the
 same keys as ``vbi-twin crossing --json`` for the whole run, plus the crossings and the faults.
@@ -30,7 +35,6 @@ vehicle in each slot from the truck nodes' ``/vbi/traffic/vehicles`` announcemen
 
 from __future__ import annotations
 
-from pathlib import Path
 import sys
 import time
 from typing import Any, Dict, List, Optional
@@ -48,18 +52,21 @@ from vbi_twin.core.impact import influence_vectors
 from vbi_twin.core.model import build_model
 from vbi_twin.core.slots import PARK
 from vbi_twin.nodes import messages as m
+from vbi_twin.nodes import monitor_report as mr
 from vbi_twin.nodes import step_block as sb
+from vbi_twin.nodes.crossing_state import BlockSequence, Extremes, GAP, gap_reason, LATE
 from vbi_twin.nodes.params import flag, number, Setting, text
 from vbi_twin.nodes.runtime import duration, run, TwinNode
-from vbi_twin.nodes.sinks import open_sinks
+from vbi_twin.nodes.sinks import open_sinks, wants_messages
 
 HARDWARE_ID = 'vbi_twin/monitor'
 #: Positions (m) below which a slot axle counts as parked (:data:`vbi_twin.core.slots.PARK`).
 PARK_BELOW = 0.5 * PARK
-#: Columns of the ``crossings_csv`` summary.
-CROSSING_CSV_COLUMNS = ('index', 'start_s', 'end_s', 'n_vehicles', 'vehicles', 'impact_factor',
-                        'impact_factor_moment', 'exceeds_limit', 'limit', 'deck_midspan_min_m',
-                        'deck_midspan_static_min_m', 'contact_force_min_N', 'complete')
+#: Topics of the bridge and the trucks: once none has a publisher, their nodes have exited
+#: (each waits until its readers acknowledged every sample first).
+WRITERS = (m.STEPS, m.MIDSPAN, m.AXLES, m.AXLES_BLOCK)
+#: Wall s without a message after which the sinks close once the writers have left.
+SETTLE_GONE = 0.1
 #: Queued messages that trigger a drain (besides the 10 ms timer).
 QUEUE = 256
 
@@ -69,64 +76,6 @@ SUMMARY_KEYS = ('impact_factor', 'impact_factor_moment', 'deck_midspan_min_m',
                 'deck_moment_static_max_Nm', 'slab1_midspan_min_m', 'slab2_midspan_min_m',
                 'contact_force_min_N', 'contact_force_max_N', 'lift_off', 'steps', 'iterations',
                 'wall_s')
-
-
-class _Extremes:
-    """Running maxima/minima of one event (a crossing or the whole run)."""
-
-    def __init__(self, k: int) -> None:
-        self.start = k
-        self.last_on = k
-        self.end = k
-        self.dyn_abs = 0.0
-        self.sta_abs = 0.0
-        self.mom_abs = 0.0
-        self.smom_abs = 0.0
-        self.w_min = np.inf
-        self.t_w_min = 0.0
-        self.ws_min = np.inf
-        self.mom_max = -np.inf
-        self.smom_max = -np.inf
-        self.f_min = np.inf
-        self.f_max = -np.inf
-        self.slab_min = [np.inf, np.inf]
-        self.complete = True
-        self.vehicles: set = set()
-
-    def add(self, k: int, t: float, w: float, ws: float, mom: float, smom: float) -> None:
-        self.end = k
-        self.dyn_abs = max(self.dyn_abs, abs(w))
-        self.sta_abs = max(self.sta_abs, abs(ws))
-        self.mom_abs = max(self.mom_abs, abs(mom))
-        self.smom_abs = max(self.smom_abs, abs(smom))
-        if w < self.w_min:
-            self.w_min, self.t_w_min = w, t
-        self.ws_min = min(self.ws_min, ws)
-        self.mom_max = max(self.mom_max, mom)
-        self.smom_max = max(self.smom_max, smom)
-
-    def add_block(self, ks: np.ndarray, t: np.ndarray, w: np.ndarray, ws: np.ndarray,
-                  mom: np.ndarray, smom: np.ndarray) -> None:
-        """:meth:`add` for consecutive steps at once (the same numbers)."""
-        self.end = int(ks[-1])
-        self.dyn_abs = max(self.dyn_abs, float(np.abs(w).max()))
-        self.sta_abs = max(self.sta_abs, float(np.abs(ws).max()))
-        self.mom_abs = max(self.mom_abs, float(np.abs(mom).max()))
-        self.smom_abs = max(self.smom_abs, float(np.abs(smom).max()))
-        i = int(np.argmin(w))
-        if w[i] < self.w_min:
-            self.w_min, self.t_w_min = float(w[i]), float(t[i])
-        self.ws_min = min(self.ws_min, float(ws.min()))
-        self.mom_max = max(self.mom_max, float(mom.max()))
-        self.smom_max = max(self.smom_max, float(smom.max()))
-
-    @property
-    def impact_factor(self) -> float:
-        return self.dyn_abs / self.sta_abs if self.sta_abs > 0.0 else float('nan')
-
-    @property
-    def impact_factor_moment(self) -> float:
-        return self.mom_abs / self.smom_abs if self.smom_abs > 0.0 else float('nan')
 
 
 class MonitorNode(TwinNode):
@@ -144,7 +93,8 @@ class MonitorNode(TwinNode):
         Setting('finish_grace', 30.0, "wall s without progress, once the bridge has reported "
                 "'finished', after which the missing steps are given up", number(0.0)),
         Setting('sink_settle', 1.0, 'wall s without a new message after which the sinks are '
-                'closed at the end of a run (what is still in flight gets recorded)',
+                'closed at the end of a run (what is still in flight gets recorded; 0.1 s '
+                'once the bridge and the trucks have exited)',
                 number(0.0)),
         Setting('sink_timeout', 30.0, 'wall s at most that the end of a run waits for the '
                 'sinks to settle', number(0.0)),
@@ -191,19 +141,23 @@ class MonitorNode(TwinNode):
         self.mid: Dict[int, tuple] = {}
         # /vbi/steps blocks are queued by the callback and handled by the drain
         self.q_steps: List[Float64MultiArray] = []
-        self.k_block = 0                 # the step the next block must start with
+        self.blocks = BlockSequence(model.n_steps)    # the next step expected, the gaps
         # step -> [x, f (all axles, NaN: not in the model), number of vehicles in the model]
         self.ax: Dict[int, list] = {}
         self.next_k = 0
         self.dropped: Dict[int, int] = {}
-        self.run_x = _Extremes(0)
+        self.run_x = Extremes(0)
         self.f_min = np.inf
         self.f_max = -np.inf
         self.slab_min = [np.inf, np.inf]
         self.lift_off: List[dict] = []
-        self.crossing: Optional[_Extremes] = None
+        self.crossing: Optional[Extremes] = None
         self.crossings: List[dict] = []
-        self._next_incomplete = False
+        # faults by the first step they touch (a truck dropped), the reasons that make the next
+        # crossing incomplete, and the first step after the last gap
+        self.faults: Dict[int, List[str]] = {}
+        self._pending: List[str] = []
+        self._resume_k = -1
         self.gap_steps = 0
         self.rejected = {r: 0 for r in m.REJECT_REASONS}
         self.bridge_values: Dict[str, str] = {}
@@ -226,7 +180,7 @@ class MonitorNode(TwinNode):
         self.crossings_csv = None
         if s['crossings_csv']:
             from vbi_twin.io.traffic import CrossingCsv
-            self.crossings_csv = CrossingCsv(s['crossings_csv'], CROSSING_CSV_COLUMNS)
+            self.crossings_csv = CrossingCsv(s['crossings_csv'], mr.CROSSING_CSV_COLUMNS)
         if self.traffic:
             self.create_subscription(String, m.TRAFFIC_VEHICLES, self._on_admission,
                                      m.STEP_QOS)
@@ -238,14 +192,14 @@ class MonitorNode(TwinNode):
         self.n_received = {m.MIDSPAN: 0, m.AXLES: 0}
         self.t_sink_msg = time.monotonic()
         self.sinks = open_sinks(self, s['sinks'])
-        if self.sinks:
+        if any(wants_messages(sink) for sink in self.sinks):
             self._subscribe_for_sinks()
         self.create_subscription(Float64MultiArray, m.STEPS, self._on_steps, m.STEP_QOS)
         self.create_subscription(DiagnosticArray, m.DIAGNOSTICS, self._on_diagnostics,
                                  m.DIAG_QOS)
         self.create_timer(0.1, self._poll)
         self.create_timer(0.01, self._drain)
-        self.create_timer(s['diagnostics_period'], self._publish_diagnostics)
+        self.create_timer(s['diagnostics_period'], self._periodic_diagnostics)
         self.get_logger().info(f'monitoring {len(self.names)} trucks, 1+IM limit {self.limit:g}')
 
     # --- sinks ---------------------------------------------------------------------------------
@@ -280,8 +234,9 @@ class MonitorNode(TwinNode):
             self._to_sinks(topic, msg, m.stamp_seconds(msg.header.stamp))
         return forward
 
-    def _to_sinks(self, topic: str, msg: Any, t: float) -> None:
-        self.t_sink_msg = time.monotonic()
+    def _to_sinks(self, topic: str, msg: Any, t: float, own: bool = False) -> None:
+        if not own:                      # (what the monitor publishes is not still arriving)
+            self.t_sink_msg = time.monotonic()
         for sink in self.sinks:
             try:
                 sink.on_message(topic, msg, t)
@@ -318,12 +273,16 @@ class MonitorNode(TwinNode):
         try:
             rows = sb.decode_block(msg, n)
             k0 = int(rows[0, 0])
-            if k0 != self.k_block:
-                raise m.Rejected(m.OUT_OF_ORDER, f'steps from {k0}, expected {self.k_block}')
+            verdict, expected = self.blocks.take(k0, len(rows))
+            if verdict == LATE:
+                raise m.Rejected(m.OUT_OF_ORDER, f'steps {k0}..{k0 + len(rows) - 1}, expected '
+                                                 f'{expected} or later, up to {self.blocks.last}')
         except m.Rejected as err:
             self._reject(err, m.STEPS)
             return
-        self.k_block = k0 + len(rows)
+        if verdict == GAP:
+            self.get_logger().warning(f'{m.STEPS}: {gap_reason(expected, k0)}, taking the '
+                                      'steps after them')
         deck, slab1, slab2 = (sb.midspan_column(name) for name in sb.STRUCTURES)
         w, mom = rows[:, deck], rows[:, deck + 2]
         s1 = np.nan_to_num(rows[:, slab1], nan=0.0)   # 0: no such slab (as simulate())
@@ -424,19 +383,58 @@ class MonitorNode(TwinNode):
         self.dropped[v] = last
         self.get_logger().warning(f'the bridge dropped truck {self.names[v]!r} after step '
                                   f'{last}: the crossing is incomplete')
-        # (the bridge's rows after the drop carry NaN for its axles: nothing to undo here)
-        if self.crossing is not None:
-            self.crossing.complete = False
-        else:
-            self._next_incomplete = True
+        # the crossing open at step last + 1 (the first without the truck) keeps what came before
+        k = max(last + 1, self.next_k)
+        self.faults.setdefault(k, []).append(f'truck {self.names[v]} dropped after step {last}')
         self._publish_diagnostics()
+
+    def _fault(self, k: int, reasons: List[str]) -> None:
+        """Take a fault at step ``k``: the open crossing stops there, or the next one is marked."""
+        if self.crossing is not None:
+            for reason in reasons:
+                self.crossing.freeze(k, reason)
+        else:
+            self._pending += reasons
+
+    def _skip_gap(self, k: int, after: int) -> None:
+        """Pass the missing steps ``k .. after - 1`` (counted; the open crossing stops)."""
+        self.gap_steps += after - k
+        if self.crossing is not None:    # (one that starts with step `after` is marked)
+            self.crossing.freeze(k, gap_reason(k, after))
+        for j in [j for j in self.faults if j < after]:      # drops inside the gap
+            self.faults.setdefault(after, []).extend(self.faults.pop(j))
+        for j in sorted(j for j in self.load_changes if j < after):
+            self.loads = self.load_changes.pop(j)
+        self._resume_k = after
+        self.next_k = after
+
+    def _new_crossing(self, k: int) -> Extremes:
+        c = self.crossing = Extremes(k)
+        for reason in self._pending:
+            c.mark(reason)
+        self._pending = []
+        if k == self._resume_k:
+            c.mark('started in missing steps')
+        return c
 
     # --- processing ----------------------------------------------------------------------------
     def _process(self, force: bool = False) -> None:
         nv = len(self.names)
         block: List[int] = []
-        while self.next_k in self.mid:
+        while True:
             k = self.next_k
+            if k not in self.mid:
+                after = self.blocks.gaps.get(k)
+                if after is None or (self.traffic and after - 1 > self.plan_k and not force):
+                    break
+                after = self.blocks.passable(k, final=force or self.bridge_final is not None)
+                if after is None:
+                    break                # (until a further block confirms the gap)
+                if block:
+                    self._block(block)
+                    block = []
+                self._skip_gap(k, after)
+                continue
             if self.traffic:
                 if k > self.plan_k and not force:
                     break                    # the loads of step k are not announced yet
@@ -445,7 +443,12 @@ class MonitorNode(TwinNode):
                         self._block(block)
                         block = []
                     self.loads = self.load_changes.pop(k)
-            if self.ax[k][2] == nv:
+            if k in self.faults:
+                if block:
+                    self._block(block)
+                    block = []
+                self._fault(k, self.faults.pop(k))
+            if self.ax[k][2] == nv and not self._frozen():
                 block.append(k)          # every truck in the model: the common case
                 self.next_k = k + 1
                 continue
@@ -461,6 +464,10 @@ class MonitorNode(TwinNode):
             self.t_progress = time.monotonic()
         if self.bridge_final is not None and self.next_k > self.bridge_final:
             self._finalize()
+
+    def _frozen(self) -> bool:
+        """Whether the open crossing takes no more steps (they do not count for the run)."""
+        return self.crossing is not None and self.crossing.frozen
 
     def _block(self, ks: List[int]) -> None:
         """Process consecutive steps with every truck's state, vectorised (as :meth:`_step`)."""
@@ -511,10 +518,7 @@ class MonitorNode(TwinNode):
                 if not len(nz):
                     return
                 i += int(nz[0])
-                c = self.crossing = _Extremes(int(kk[i]))
-                if self._next_incomplete:
-                    c.complete = False
-                    self._next_incomplete = False
+                c = self._new_crossing(int(kk[i]))
             seg_k = kk[i:]
             last_on = np.maximum.accumulate(np.where(on[i:], seg_k, c.last_on))
             ends = np.flatnonzero(~on[i:] & ((seg_k - last_on) * self.dt
@@ -537,7 +541,7 @@ class MonitorNode(TwinNode):
             c.add_block(kk[sl], t[sl], w[sl], ws[sl], mom[sl], ms[sl])
             later = kk[sl] >= 1
             if later.any():
-                c.f_min = min(c.f_min, float(np.fmin.reduce(fs[sl][later], axis=None)))
+                c.add_force(float(np.fmin.reduce(fs[sl][later], axis=None)))
             if len(ends):
                 self._end_crossing(truncated=False)
             i = stop
@@ -566,10 +570,12 @@ class MonitorNode(TwinNode):
             ws = ms = 0.0
             inside = np.zeros(0, dtype=bool)
             on_deck = False
-        self.run_x.add(k, t, w, ws, mom, ms)
-        self.slab_min[0] = min(self.slab_min[0], s1)
-        self.slab_min[1] = min(self.slab_min[1], s2)
-        if k >= 1 and len(fs):
+        applied = not self._frozen()     # (after a fault in the open crossing: not applied)
+        if applied:
+            self.run_x.add(k, t, w, ws, mom, ms)
+            self.slab_min[0] = min(self.slab_min[0], s1)
+            self.slab_min[1] = min(self.slab_min[1], s2)
+        if applied and k >= 1 and len(fs):
             fmin, fmax = float(np.fmin.reduce(fs)), float(np.fmax.reduce(fs))
             self.f_min = min(self.f_min, fmin)
             self.f_max = max(self.f_max, fmax)
@@ -609,10 +615,7 @@ class MonitorNode(TwinNode):
         c = self.crossing
         if on_deck:
             if c is None:
-                c = self.crossing = _Extremes(k)
-                if self._next_incomplete:
-                    c.complete = False
-                    self._next_incomplete = False
+                c = self._new_crossing(k)
             c.last_on = k
             owners = self.vehicle_of[inside] if idx is None else self.vehicle_of[idx[inside]]
             for v in set(owners.tolist()):
@@ -621,7 +624,7 @@ class MonitorNode(TwinNode):
             return
         c.add(k, t, w, ws, mom, ms)
         if k >= 1 and len(fs):
-            c.f_min = min(c.f_min, float(np.fmin.reduce(fs)))
+            c.add_force(float(np.fmin.reduce(fs)))
         if k % self._publish_every == 0:
             self._publish(self.pub_if, m.IMPACT, c.impact_factor, t)
         if not on_deck and (k - c.last_on) * self.dt >= self.fv - 0.5 * self.dt:
@@ -632,47 +635,36 @@ class MonitorNode(TwinNode):
         self.crossing = None
         if c is None:
             return
-        value = c.impact_factor
-        complete = c.complete and not truncated
-        entry = {
-            'index': len(self.crossings),
-            'start_s': c.start * self.dt,
-            'end_s': c.end * self.dt,
-            'impact_factor': value,
-            'impact_factor_moment': c.impact_factor_moment,
-            'deck_midspan_min_m': float(c.w_min),
-            'deck_midspan_static_min_m': float(c.ws_min),
-            'contact_force_min_N': float(c.f_min) if np.isfinite(c.f_min) else None,
-            'vehicles': sorted({self._vehicle_name(v, k) for v, k in c.vehicles}),
-            'complete': complete,
-            'exceeds_limit': bool(value > self.limit),
-        }
+        if truncated:
+            c.mark('the run ended during the crossing')
+        entry = mr.crossing_entry(c, len(self.crossings), self.dt, self.limit,
+                                  (self._vehicle_name(v, k) for v, k in c.vehicles))
         self.crossings.append(entry)
-        self._publish(self.pub_if_crossing, m.IMPACT_CROSSING, value, c.end * self.dt)
+        self._publish(self.pub_if_crossing, m.IMPACT_CROSSING, entry['impact_factor'],
+                      c.end * self.dt)
         text_msg = String(data=json.dumps(entry))
-        self.pub_crossings.publish(text_msg)
+        self._send(self.pub_crossings, text_msg)
         if self.sinks:
-            self._to_sinks(m.CROSSINGS, text_msg, c.end * self.dt)
+            self._to_sinks(m.CROSSINGS, text_msg, c.end * self.dt, own=True)
         if self.crossings_csv is not None:
-            self.crossings_csv.write({**entry, 'vehicles': ';'.join(entry['vehicles']),
-                                      'n_vehicles': len(entry['vehicles']),
-                                      'limit': self.limit})
-        note = '' if complete else ' (incomplete)'
-        text = (f'crossing {entry["index"]} ({", ".join(entry["vehicles"])}): 1+IM = '
-                f'{value:.4f}{note}'
-                + (f' above the limit {self.limit:g}' if entry['exceeds_limit'] else ''))
+            self.crossings_csv.write(mr.csv_row(entry, self.limit))
+        text = mr.crossing_text(entry, self.limit)
         # rclpy fixes the severity of each call site: one site per severity
-        if entry['exceeds_limit'] or not complete:
+        if entry['exceeds_limit'] or not entry['complete']:
             self.get_logger().warning(text)
         else:
             self.get_logger().info(text)
         self._publish_diagnostics()
 
+    def _send(self, pub: Any, msg: Any) -> None:
+        if self.context.ok():            # (once stopped, what is still processed is only kept)
+            pub.publish(msg)
+
     def _publish(self, pub, topic: str, value: float, t: float) -> None:
         msg = Float64(data=float(value))
-        pub.publish(msg)
+        self._send(pub, msg)
         if self.sinks:
-            self._to_sinks(topic, msg, t)
+            self._to_sinks(topic, msg, t, own=True)
 
     # --- end of run ----------------------------------------------------------------------------
     def _poll(self) -> None:
@@ -695,17 +687,24 @@ class MonitorNode(TwinNode):
         self.finished = True
         if self.bridge_final is not None and self.next_k <= self.bridge_final:
             self.gap_steps += self.bridge_final + 1 - self.next_k   # never received
+            self._fault(self.next_k, [gap_reason(self.next_k, self.bridge_final + 1)])
+        for k in sorted(self.faults):
+            self._fault(k, self.faults.pop(k))
         if self.crossing is not None:
             c = self.crossing
             self._end_crossing(truncated=(c.end - c.last_on) * self.dt < self.fv - 0.5 * self.dt)
         res = self.result()
-        self.get_logger().info(
-            f'run finished: {res["steps"]} steps, 1+IM = {res["impact_factor"]:.4f} over '
-            f'{len(self.crossings)} crossing(s)' + ('' if res['complete'] else ' (incomplete)'))
-        self._write_history()
+        text = (f'run finished: {res["steps"]} steps, 1+IM = {res["impact_factor"]:.4f} over '
+                f'{len(self.crossings)} crossing(s)')
+        if res['complete']:
+            self.get_logger().info(text)
+        else:
+            self.get_logger().warning(f'{text}, incomplete: {"; ".join(res["problems"])}')
+        mr.write_history(self.settings['history_dir'], self.ids, self.history)
         self.write_result(res)
         self._publish_diagnostics()
-        self.pub_diag.wait_for_all_acked(timeout=duration(0.5))
+        if self.context.ok():
+            self.pub_diag.wait_for_all_acked(timeout=duration(0.5))
         self.t_finalized = time.monotonic()
         self._settle_sinks()
 
@@ -719,6 +718,9 @@ class MonitorNode(TwinNode):
         behind = any(getattr(s, 'counts', {}).get(topic, n) < n for s in self.sinks
                      for topic, n in self.n_received.items())
         settle = self.settings['sink_settle']
+        if self.sinks and not behind and idle >= min(settle, SETTLE_GONE) \
+                and not any(self.count_publishers(t) for t in WRITERS):
+            settle = 0.0                 # the writers left, after their readers had it all
         if self.sinks and (idle < settle or behind) \
                 and now - self.t_finalized < self.settings['sink_timeout']:
             return
@@ -760,12 +762,10 @@ class MonitorNode(TwinNode):
         """Return the result file's content: summary, crossings, faults."""
         bridge_rejected = {k.split('/', 1)[1]: int(v) for k, v in self.bridge_values.items()
                            if k.startswith('rejected/')}
-        complete = (not self.dropped and not self.gap_steps and not self.bridge_failed
-                    and all(c['complete'] for c in self.crossings) and self.finished
-                    and self.bridge_final is not None and self.next_k > self.bridge_final)
         return {
             **self.summary(),
-            'complete': complete,
+            'complete': not self.problems(),
+            'problems': self.problems(),
             'finished': self.finished,
             'impact_limit': self.limit,
             'crossings': self.crossings,
@@ -777,18 +777,18 @@ class MonitorNode(TwinNode):
             'bridge_failure': self.bridge_failed,
         }
 
-    def _write_history(self) -> None:
-        if self.history is None or not self.history['t']:
-            return
-        d = Path(self.settings['history_dir'])
-        d.mkdir(parents=True, exist_ok=True)
-        h = {k: np.concatenate(v) for k, v in self.history.items()}
-        np.savez(d / 'histories.npz', axle_ids=np.array(self.ids), **h)
-        cols = ('t', 'deck_mid', 'deck_mid_static', 'deck_moment', 'deck_moment_static',
-                'slab1_mid', 'slab2_mid')
-        np.savetxt(d / 'midspans.csv', np.column_stack([h[c] for c in cols]), delimiter=',',
-                   fmt='%.10e', header='t_s,deck_mid_m,deck_mid_static_m,deck_moment_Nm,'
-                   'deck_moment_static_Nm,slab1_mid_m,slab2_mid_m', comments='')
+    def problems(self) -> List[str]:
+        """Why the run's result is incomplete or empty (empty list: it is neither)."""
+        return mr.run_problems(
+            bridge_failed=self.bridge_failed,
+            finished=self.finished and self.bridge_final is not None, steps_taken=self.next_k,
+            steps_topic=m.STEPS, gap_steps=self.gap_steps, crossings=self.crossings,
+            dropped={self.names[v]: last for v, last in self.dropped.items()})
+
+    def _periodic_diagnostics(self) -> None:
+        # once finished, the last status has gone out: no more traffic for the recorders
+        if self.t_finalized is None:
+            self._publish_diagnostics()
 
     def _publish_diagnostics(self) -> None:
         c = self.crossings[-1] if self.crossings else None
@@ -812,7 +812,8 @@ class MonitorNode(TwinNode):
         if self.bridge_failed:
             level = DiagnosticStatus.ERROR
             problems.insert(0, f'bridge failed: {self.bridge_failed}')
-        head = (f'1+IM {c["impact_factor"]:.4f} (crossing {c["index"]})' if c
+        head = (f'1+IM {c["impact_factor"]:.4f} (crossing {c["index"]}'
+                + ('' if c['complete'] else ', incomplete') + ')' if c
                 else (f'running 1+IM {self.crossing.impact_factor:.4f}' if self.crossing
                       else 'waiting for a crossing'))
         values: Dict[str, Any] = {
@@ -824,8 +825,9 @@ class MonitorNode(TwinNode):
             'crossings': len(self.crossings),
             'last_crossing_impact_factor': c['impact_factor'] if c else float('nan'),
             'last_crossing_complete': c['complete'] if c else True,
-            'max_crossing_impact_factor': max((e['impact_factor'] for e in self.crossings),
-                                              default=float('nan')),
+            'last_crossing_incomplete_reason': c['incomplete_reason'] if c else '',
+            'max_crossing_impact_factor': max((e['impact_factor'] for e in self.crossings
+                                               if e['complete']), default=float('nan')),
             'crossings_above_limit': exceeded,
             'incomplete_crossings': incomplete,
             'lift_off': bool(self.lift_off),
@@ -843,9 +845,9 @@ class MonitorNode(TwinNode):
         status = m.diagnostic(f'{self.get_name()}: impact factor', HARDWARE_ID, level,
                               head + ('; ' + '; '.join(problems) if problems else ''), values)
         msg = m.diagnostic_array(m.step_stamp(max(self.next_k - 1, 0), self.dt), [status])
-        self.pub_diag.publish(msg)
+        self._send(self.pub_diag, msg)
         if self.sinks:
-            self._to_sinks(m.DIAGNOSTICS, msg, m.stamp_seconds(msg.header.stamp))
+            self._to_sinks(m.DIAGNOSTICS, msg, m.stamp_seconds(msg.header.stamp), own=True)
 
     def _close_sinks(self) -> None:
         if self.crossings_csv is not None:
@@ -864,7 +866,7 @@ class MonitorNode(TwinNode):
                 self._drain()
             except Exception as exc:  # noqa: BLE001 - still write what there is
                 self.get_logger().error(f'while taking the last messages: {exc}')
-            self._write_history()
+            mr.write_history(self.settings['history_dir'], self.ids, self.history)
             self.write_result(self.result())
         self._close_sinks()
 
