@@ -20,6 +20,7 @@ import tempfile
 from typing import Optional
 
 from vbi_twin.core.errors import ConfigError
+from vbi_twin.io.outputs import check_output, check_output_dir, OutputPathError
 
 #: Prefix of the launcher's private directories under the temporary directory.
 RUN_DIR_PREFIX = 'vbi_twin_launch_'
@@ -61,58 +62,24 @@ def check_numbers(args: argparse.Namespace) -> None:
             raise ConfigError(_option(dest), value, 'an integer >= 1')
 
 
-def _writable_parent(option: str, path: Path) -> None:
-    parent = path.parent
-    while not parent.exists() and parent != parent.parent:
-        parent = parent.parent
-    if not parent.is_dir():
-        raise ConfigError(option, str(path), f'a path that can be written ({parent} is not a '
-                                             'directory)')
-    if not os.access(parent, os.W_OK | os.X_OK):
-        raise ConfigError(option, str(path), f'a path that can be written ({parent} is not '
-                                             'writable)')
-
-
 def check_output_file(option: str, path: str, suffix: str = '') -> None:
     """
     Check that the file ``path`` can be created or written (``suffix``: the name's ending).
 
+    The check of :func:`vbi_twin.io.outputs.check_output`, with the option named.
+
     Raises
     ------
     ConfigError
-        For a directory, a path under a file, an unwritable place or a wrong ending.
+        For a wrong ending, a directory, a path under a file or an unwritable place.
 
     """
-    p = Path(path)
-    if suffix and not p.name.endswith(suffix):
+    if suffix and not Path(path).name.endswith(suffix):
         raise ConfigError(option, path, f'a file name ending in {suffix}')
-    if p.is_dir() or path.endswith(os.sep):
-        raise ConfigError(option, path, 'a file (it is a directory)')
-    if p.exists():
-        if not os.access(p, os.W_OK):
-            raise ConfigError(option, path, 'a file that can be written (permission denied)')
-        return
-    _writable_parent(option, p)
-
-
-def check_output_dir(option: str, path: str) -> None:
-    """
-    Check that the directory ``path`` exists and can be written, or can be created.
-
-    Raises
-    ------
-    ConfigError
-        For an existing file, or a place that cannot be written.
-
-    """
-    p = Path(path)
-    if p.exists() and not p.is_dir():
-        raise ConfigError(option, path, 'a directory (it is a file)')
-    if p.is_dir():
-        if not os.access(p, os.W_OK | os.X_OK):
-            raise ConfigError(option, path, 'a directory that can be written')
-        return
-    _writable_parent(option, p)
+    try:
+        check_output(path)
+    except OutputPathError as exc:
+        raise ConfigError(option, path, f'a file that can be written ({exc})') from None
 
 
 def check_options(args: argparse.Namespace) -> None:

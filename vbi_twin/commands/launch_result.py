@@ -17,13 +17,8 @@ from typing import Any, Dict, List, Tuple
 
 from vbi_twin.commands.common import config_json
 from vbi_twin.core.config import VbiConfig
+from vbi_twin.core.simulate import SUMMARY_KEYS
 
-#: Keys of ``vbi-twin crossing --json`` (kept equal to Result.summary(); checked by the tests).
-SUMMARY_KEYS = ('impact_factor', 'impact_factor_moment', 'deck_midspan_min_m',
-                'deck_midspan_static_min_m', 't_deck_midspan_min_s', 'deck_moment_max_Nm',
-                'deck_moment_static_max_Nm', 'slab1_midspan_min_m', 'slab2_midspan_min_m',
-                'contact_force_min_N', 'contact_force_max_N', 'lift_off', 'steps', 'iterations',
-                'wall_s')
 #: Names of the bridge and monitor nodes.
 BRIDGE, MONITOR = 'vbi_bridge', 'vbi_monitor'
 

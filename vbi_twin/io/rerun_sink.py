@@ -669,7 +669,7 @@ def static_reference(model: Any, samples: int = 400) -> float:
 
     The static axle loads swept along their scheduled positions at ``samples`` times.
     """
-    from vbi_twin.core.impact import quasi_static
+    from vbi_twin.core.responses import quasi_static
     from vbi_twin.core.stepper import FleetStepper
     fs = FleetStepper(model.fleet, model.structure.nm, model.profile)
     ts = np.linspace(0.0, model.n_steps * model.dt, int(samples))

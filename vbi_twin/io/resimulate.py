@@ -467,7 +467,8 @@ def recorded_midspan_impact(recording: Recording, model: Any,
     recorded axle positions, at the steps where the midspan and every axle are recorded.
     Returns None without a recorded deck midspan.
     """
-    from vbi_twin.core.impact import impact_factor, quasi_static
+    from vbi_twin.core.impact import impact_factor
+    from vbi_twin.core.responses import quasi_static
     from vbi_twin.io.mcap_rerun import decoder_for
     info = recording.topics.get(MIDSPAN_TOPIC)
     if info is None or info.type != 'sensor_msgs/msg/JointState' or not info.message_count:
@@ -719,24 +720,6 @@ def _stamp(ns: int) -> Dict[str, int]:
     return {'sec': ns // 1_000_000_000, 'nanosec': ns % 1_000_000_000}
 
 
-def _midspan_rows(model: Any) -> Tuple[List[str], np.ndarray, np.ndarray]:
-    """Operator rows of the midspan displacement and moment of each structure (as the bridge)."""
-    from vbi_twin.core.impact import operator_vector
-    cfg = model.config
-    names, rows_w, rows_m = [], [], []
-    for name in ('deck', 'slab1', 'slab2'):
-        if not model.structure.has(name):
-            continue
-        x0, x1 = model.structure.span(name)
-        xm = 0.5 * (x0 + x1)
-        ei = model.deck_ei if name == 'deck' else cfg.slab.modulus * cfg.slab.inertia
-        names.append(name)
-        rows_w.append(operator_vector(model, xm, 1, 0))
-        rows_m.append(0.5 * ei * (operator_vector(model, xm, -1, 2)
-                                  + operator_vector(model, xm, 1, 2)))
-    return names, np.array(rows_w), np.array(rows_m)
-
-
 def write_twin_session(path: Union[str, Path], model: Any, result: Any, *,
                        source: Optional[Recording] = None, log_start_ns: Optional[int] = None,
                        axle_ids: Optional[Sequence[str]] = None, shape_period: float = 0.02,
@@ -786,6 +769,7 @@ def write_twin_session(path: Union[str, Path], model: Any, result: Any, *,
         Messages written per topic.
 
     """
+    from vbi_twin.core.responses import midspan_operators
     from vbi_twin.core.stepper import CoupledStepper
     from vbi_twin.io.rerun_sink import axle_labels, running_impact_factor
     ids = list(axle_ids) if axle_ids is not None else axle_labels(model)
@@ -809,7 +793,8 @@ def write_twin_session(path: Union[str, Path], model: Any, result: Any, *,
     counts = {name: 0 for name in topics}
     every_shape = max(1, int(round(shape_period / dt)))
     every_slow = max(1, int(round(slow_period / dt)))
-    mid_names, rows_w, rows_m = _midspan_rows(model)
+    ops = midspan_operators(model)
+    mid_names, rows_w, rows_m = list(ops.names), ops.w, ops.moment
     running = running_impact_factor(result.deck_mid, result.deck_mid_static)
     cs = CoupledStepper(model)
     frame = 'road'

@@ -66,8 +66,8 @@ from std_msgs.msg import Float64MultiArray
 
 from vbi_twin.core.engagement import corridor_extent, engaged_vehicles
 from vbi_twin.core.errors import ConfigError
-from vbi_twin.core.impact import operator_vector
 from vbi_twin.core.model import build_model
+from vbi_twin.core.responses import midspan_operators
 from vbi_twin.core.stepper import BridgeStepper
 from vbi_twin.nodes import exchange_block as eb
 from vbi_twin.nodes import messages as m
@@ -173,7 +173,8 @@ class BridgeNode(TwinNode):
         self._all_axles = np.arange(nax)
         self._groups: Dict[bytes, m.AxleGroup] = {}
         self._set_active()
-        self._probes = self._probe_rows()
+        ops = midspan_operators(model)
+        self._probes = (list(ops.names), ops.w, ops.moment)
         self._shapes = self._shape_index()
         self.rejected = {r: 0 for r in m.REJECT_REASONS}
         self.phase = REGISTER
@@ -233,25 +234,6 @@ class BridgeNode(TwinNode):
             + f'{len(self.names)} trucks ({", ".join(fleet.names)}) expected')
 
     # --- set-up helpers ------------------------------------------------------------------------
-    def _probe_rows(self) -> Tuple[List[str], np.ndarray, np.ndarray]:
-        """Dense operator rows of the midspan displacement and moment of each structure."""
-        md = self.model
-        names, rows_w, rows_m = [], [], []
-        for name in ('deck', 'slab1', 'slab2'):
-            if not md.structure.has(name):
-                continue
-            x0, x1 = md.structure.span(name)
-            xm = 0.5 * (x0 + x1)
-            if name == 'deck':
-                ei = md.deck_ei
-            else:
-                ei = self.cfg.slab.modulus * self.cfg.slab.inertia
-            names.append(name)
-            rows_w.append(operator_vector(md, xm, 1, 0))
-            rows_m.append(0.5 * ei * (operator_vector(md, xm, -1, 2)
-                                      + operator_vector(md, xm, 1, 2)))
-        return names, np.array(rows_w), np.array(rows_m)
-
     def _shape_index(self) -> Dict[str, Tuple[np.ndarray, np.ndarray]]:
         """Shape message layout (node x) and free-DOF index of w per node (-1: a support)."""
         asm = self.model.structure.asm

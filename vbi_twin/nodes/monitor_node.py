@@ -48,8 +48,8 @@ from std_msgs.msg import Float64, Float64MultiArray, String
 import json
 
 from vbi_twin.core import kernels
-from vbi_twin.core.impact import influence_vectors
 from vbi_twin.core.model import build_model
+from vbi_twin.core.responses import influence_vectors
 from vbi_twin.core.slots import PARK
 from vbi_twin.nodes import messages as m
 from vbi_twin.nodes import monitor_report as mr
@@ -69,13 +69,6 @@ WRITERS = (m.STEPS, m.MIDSPAN, m.AXLES, m.AXLES_BLOCK)
 SETTLE_GONE = 0.1
 #: Queued messages that trigger a drain (besides the 10 ms timer).
 QUEUE = 256
-
-#: Keys of ``vbi-twin crossing --json`` (:meth:`vbi_twin.core.simulate.Result.summary`).
-SUMMARY_KEYS = ('impact_factor', 'impact_factor_moment', 'deck_midspan_min_m',
-                'deck_midspan_static_min_m', 't_deck_midspan_min_s', 'deck_moment_max_Nm',
-                'deck_moment_static_max_Nm', 'slab1_midspan_min_m', 'slab2_midspan_min_m',
-                'contact_force_min_N', 'contact_force_max_N', 'lift_off', 'steps', 'iterations',
-                'wall_s')
 
 
 class MonitorNode(TwinNode):
