@@ -90,6 +90,7 @@ setup(
             'bridge_node = vbi_twin.nodes.bridge_node:main',
             'truck_node = vbi_twin.nodes.truck_node:main',
             'monitor_node = vbi_twin.nodes.monitor_node:main',
+            'recorder_node = vbi_twin.nodes.recorder_node:main',
         ],
     },
 )

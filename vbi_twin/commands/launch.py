@@ -1,5 +1,5 @@
 """
-``vbi-twin launch``: the live twin as ROS 2 processes (bridge, truck(s), monitor).
+``vbi-twin launch``: the live twin as ROS 2 processes (bridge, truck(s), monitor, recorder).
 
 The launcher resolves and validates the configuration, writes one ROS 2 params file (the
 configuration under ``/**`` and each node's settings under its own name), starts every node as
@@ -12,7 +12,8 @@ whatever the environment says: widening discovery must be asked for) and the inh
 ``ROS_DOMAIN_ID`` unless ``--domain-id`` is given.
 
 Exit codes: 0 the run finished with every node healthy and a complete result; 1 a node failed
-(the bridge or the monitor died or failed, a truck node died: the result is still printed,
+(the bridge, the monitor or the recorder died or failed, a truck node died: the result is
+still printed,
 marked incomplete), the result is incomplete (a truck dropped, steps missing, an incomplete
 crossing) or empty (no step, no 1+IM), or ``--timeout`` passed; 2 bad configuration, options
 or output paths (nothing is started), or a node rejected a parameter; 130/143 interrupted by
@@ -43,7 +44,7 @@ import yaml
 from vbi_twin.commands.common import add_config_args, config_from_args, print_json
 from vbi_twin.commands.launch_checks import check_numbers, check_options, make_run_dir
 from vbi_twin.commands.launch_result import (  # noqa: F401 - SUMMARY_KEYS: re-exported
-    BRIDGE, collect_result, MONITOR, print_text, read_json, SUMMARY_KEYS, verdict)
+    BRIDGE, collect_result, MONITOR, print_text, read_json, RECORDER, SUMMARY_KEYS, verdict)
 from vbi_twin.core.config import VbiConfig, with_overrides
 from vbi_twin.core.errors import ConfigError
 from vbi_twin.core.slots import MAX_AXLES
@@ -91,10 +92,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                         '(default 60)')
     p.add_argument('--record', metavar='FILE.mcap',
                    help="record every twin topic to an MCAP file in rosbag2's layout "
-                        '(the monitor sink mcap:FILE)')
+                        '(the recorder node vbi_recorder)')
     p.add_argument('--rrd', metavar='FILE.rrd',
                    help='stream deflections, forces and 1+IM to a rerun .rrd file '
-                        '(the monitor sink rerun:FILE)')
+                        '(the recorder node vbi_recorder)')
     p.add_argument('--traffic', metavar='FEED',
                    help='run the vehicles of a traffic feed (CSV or TMG W records) instead of '
                         'the configured ones, on vehicle slots')
@@ -245,7 +246,8 @@ def nested(flat: Dict[str, Any]) -> Dict[str, Any]:
 
 def plan_nodes(cfg: VbiConfig, args: argparse.Namespace, run_dir: Path) -> List[NodeSpec]:
     """
-    Node processes of a run: the bridge, ``--trucks`` truck nodes and the monitor.
+    Node processes of a run: the bridge, ``--trucks`` truck nodes, the monitor and, with
+    ``--record`` or ``--rrd``, the recorder.
 
     Raises
     ------
@@ -277,13 +279,8 @@ def plan_nodes(cfg: VbiConfig, args: argparse.Namespace, run_dir: Path) -> List[
                    'traffic_topic': args.traffic_topic or '',
                    'pace_rate': float(args.rate) if args.mode == 'realtime' else 0.0}
     bridge.settings['wait_for_recorders'] = recorders
-    sinks = []
-    if getattr(args, 'record', None):
-        sinks.append(f'mcap:{Path(args.record).resolve()}')
-    if getattr(args, 'rrd', None):
-        sinks.append(f'rerun:{Path(args.rrd).resolve()}')
-    # the monitor reads /vbi/steps; for the rerun sink it also reads the per-step topics (the
-    # recorder subscribes to every topic by itself)
+    # the MCAP recorder subscribes to every topic raw; the rerun output reads the per-step
+    # topics decoded, from subscriptions of its own
     forwarders = 1 if getattr(args, 'rrd', None) else 0
     bridge.settings['wait_for_midspan'] = forwarders
     nodes = [bridge]
@@ -304,10 +301,15 @@ def plan_nodes(cfg: VbiConfig, args: argparse.Namespace, run_dir: Path) -> List[
         monitor_settings['traffic'] = True
     if getattr(args, 'crossings', None):
         monitor_settings['crossings_csv'] = str(Path(args.crossings).resolve())
-    if sinks:
-        monitor_settings['sinks'] = ','.join(sinks)
     nodes.append(NodeSpec(MONITOR, 'monitor_node', monitor_settings,
                           str(run_dir / 'monitor.json')))
+    if recorders or forwarders:
+        nodes.append(NodeSpec(RECORDER, 'recorder_node', {
+            **common, 'heartbeat_file': str(run_dir / f'{RECORDER}.alive'),
+            'mcap': str(Path(args.record).resolve()) if recorders else '',
+            'rerun': str(Path(args.rrd).resolve()) if forwarders else '',
+            'exit_when_done': True, 'result_file': str(run_dir / 'recorder.json')},
+            str(run_dir / 'recorder.json')))
     return nodes
 
 
@@ -432,12 +434,15 @@ def supervise(nodes: List[NodeSpec], args: argparse.Namespace, stop: _Interrupt)
     """
     Watch the node processes until the run ends; return ``(exit code, reason)``.
 
-    The run ends when the bridge has finished and the monitor has written its result, when
-    the bridge or the monitor fails, on ``--timeout`` or on SIGINT/SIGTERM.  A truck node that
-    dies is reported and the run goes on (the bridge drops its trucks); the exit code is then 1.
+    The run ends when the bridge has finished and the monitor (and the recorder, if any) has
+    written its result, when the bridge, the monitor or the recorder fails, on ``--timeout`` or
+    on SIGINT/SIGTERM.  A truck node that dies is reported and the run goes on (the bridge
+    drops its trucks); the exit code is then 1.
     """
     by = {s.name: s for s in nodes}
     bridge, monitor = by[BRIDGE], by[MONITOR]
+    # the nodes that end the run by exiting 0: the monitor after the bridge, the recorder last
+    enders = [s for s in (bridge, monitor, by.get(RECORDER)) if s is not None]
     trucks = [s for s in nodes if s.module == 'truck_node']
     t0 = time.monotonic()
     truck_failed = False
@@ -456,9 +461,10 @@ def supervise(nodes: List[NodeSpec], args: argparse.Namespace, stop: _Interrupt)
         if bridge.exit_code is not None and bridge.exit_code != 0:
             return 1, (f'the bridge node died (exit code {bridge.exit_code}): stopping the '
                        'other nodes')
-        if monitor.exit_code not in (None, 0):
-            return 1, (f'the monitor node failed (exit code {monitor.exit_code}): stopping the '
-                       'other nodes')
+        for s, what in ((monitor, 'monitor'), (by.get(RECORDER), 'recorder')):
+            if s is not None and s.exit_code not in (None, 0):
+                return 1, (f'the {what} node failed (exit code {s.exit_code}): stopping the '
+                           'other nodes')
         for s in trucks:
             # a truck node exits 0 by itself only once the bridge has reported the end
             if s.exit_code not in (None, 0) and s.name not in reported:
@@ -466,23 +472,24 @@ def supervise(nodes: List[NodeSpec], args: argparse.Namespace, stop: _Interrupt)
                 truck_failed = True
                 _status(args, f'truck node {s.name} exited (code {s.exit_code}) before the end '
                               'of the run; the bridge drops its trucks after --truck-timeout')
-        # the monitor exits 0 by itself only after the bridge has reported the end
+        # the monitor exits 0 by itself only after the bridge has reported the end, the
+        # recorder once both have left
         if bridge.exit_code == 0 or monitor.exit_code == 0:
             done_at = done_at or time.monotonic()
-            if bridge.exit_code == 0 and monitor.exit_code == 0:
+            if all(s.exit_code == 0 for s in enders):
                 _await_exit(trucks, 1.0)     # they exit by themselves on the bridge's report
                 if truck_failed:
                     return 1, 'finished, but a truck node failed (result incomplete)'
                 return 0, 'finished'
             if time.monotonic() - done_at > FINISH_TIMEOUT:
-                late = MONITOR if monitor.exit_code is None else BRIDGE
+                late = next(s.name for s in enders if s.exit_code is None)
                 return 1, f'{late} did not finish within {FINISH_TIMEOUT:g} s of the other'
         if args.timeout and time.monotonic() - t0 > args.timeout:
             return 1, f'--timeout {args.timeout:g} s passed: stopping the nodes'
-        for s in (bridge, monitor):
-            # a stopped bridge can block the monitor in DDS too: give the monitor one more
-            # heartbeat period so that the bridge, the usual cause, is the one named
-            stalled = _stalled(s, args, time.monotonic() - t0, 1.0 if s is monitor else 0.0)
+        for s in enders:
+            # a stopped bridge can block the monitor and the recorder in DDS too: give them
+            # one more heartbeat period so that the bridge, the usual cause, is the one named
+            stalled = _stalled(s, args, time.monotonic() - t0, 0.0 if s is bridge else 1.0)
             if stalled:
                 return 1, stalled
         time.sleep(0.05)

@@ -19,8 +19,8 @@ from vbi_twin.commands.common import config_json
 from vbi_twin.core.config import VbiConfig
 from vbi_twin.core.simulate import SUMMARY_KEYS
 
-#: Names of the bridge and monitor nodes.
-BRIDGE, MONITOR = 'vbi_bridge', 'vbi_monitor'
+#: Names of the bridge, monitor and recorder nodes.
+BRIDGE, MONITOR, RECORDER = 'vbi_bridge', 'vbi_monitor', 'vbi_recorder'
 
 
 def read_json(path: str) -> Dict[str, Any]:
@@ -71,8 +71,21 @@ def collect_result(cfg: VbiConfig, nodes: List[Any], args: argparse.Namespace,
         'ros_domain_id': os.environ.get('ROS_DOMAIN_ID') if args.domain_id is None
         else str(args.domain_id),
         'discovery_range': args.discovery,
+        'recorder': _recorder(by.get(RECORDER)),
     }
     return out
+
+
+def _recorder(spec: Any) -> Any:
+    """The recorder's outputs and messages per topic (None: no recorder in the run)."""
+    if spec is None:
+        return None
+    rec = read_json(spec.result_file)
+    return {'path': spec.settings.get('mcap') or None,
+            'rrd': spec.settings.get('rerun') or None,
+            'messages': rec.get('messages', {}),
+            'rerun_messages': rec.get('rerun_messages', {}),
+            'end': rec.get('end')}
 
 
 def _num(value: Any, fmt: str = '.3f') -> str:

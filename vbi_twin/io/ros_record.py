@@ -1,5 +1,5 @@
 """
-Recording a running twin: raw subscriptions into an MCAP file, and the monitor's sink factories.
+Recording a running twin: raw subscriptions into an MCAP file, and the recorder's outputs.
 
 :class:`TopicRecorder` subscribes with ``raw=True`` (the CDR bytes as they arrive, what rosbag2
 stores) to the twin's topics of a node's graph and writes them with
@@ -11,12 +11,9 @@ time = its ``source_timestamp``, as rosbag2 does.  The offered QoS of the publis
 the graph is stored in the channel metadata; the subscription requests reliable (transient
 local) only if every publisher offers it.
 
-Sink factories for the monitor node's ``sinks`` parameter (:mod:`vbi_twin.nodes.sinks`)::
-
-    register_sink('mcap', 'vbi_twin.io.ros_record:mcap_sink')      # mcap:/tmp/run.mcap
-    register_sink('rerun', 'vbi_twin.io.ros_record:rerun_sink')    # rerun:out/run.rrd,
-                                                                   # rerun:connect[=URL],
-                                                                   # rerun:serve[=PORT]
+The recorder node (:mod:`vbi_twin.nodes.recorder_node`) opens its outputs with
+:func:`mcap_sink` (parameter ``mcap``: a path) and :func:`rerun_sink` (parameter ``rerun``:
+``FILE.rrd``, ``connect[=URL]`` or ``serve[=PORT]``).
 
 rclpy is imported only by the MCAP recorder (the rest of ``vbi_twin.io`` does not need ROS).
 """
@@ -65,9 +62,6 @@ class TopicRecorder:
         Passed to :class:`Rosbag2McapWriter` (``flush_interval_s``, ``compression``, ...).
 
     """
-
-    #: It records from raw subscriptions of its own (:func:`vbi_twin.nodes.sinks.wants_messages`).
-    records_raw = True
 
     def __init__(self, node: Any, path: Any, *, topics: Sequence[tuple] = (),
                  patterns: Sequence[str] = DEFAULT_PATTERNS, discover_period_s: float = 0.5,
@@ -155,10 +149,6 @@ class TopicRecorder:
         """Recorded topic names."""
         return sorted(self._subs)
 
-    # -- sink protocol ------------------------------------------------------------------------
-    def on_message(self, topic: str, msg: Any, t: float) -> None:
-        """Ignore decoded messages (the raw subscriptions record everything)."""
-
     def close(self) -> None:
         """Stop recording and finish the file."""
         if self._closed:
@@ -176,7 +166,7 @@ class TopicRecorder:
 
 def mcap_sink(node: Any, arg: str) -> TopicRecorder:
     """
-    Monitor sink ``mcap:PATH``: record the twin topics of the graph to ``PATH``.
+    Open the recorder output ``mcap`` = ``PATH``: the twin topics of the graph, to ``PATH``.
 
     The node's configuration (``node.cfg``, if it has one) is stored as params-file YAML
     twice, where ``vbi-twin replay --resimulate`` finds it: in an MCAP metadata record
@@ -193,11 +183,11 @@ def mcap_sink(node: Any, arg: str) -> TopicRecorder:
     from vbi_twin.core.errors import ConfigError
     from vbi_twin.io.outputs import OutputPathError, check_output
     if not arg:
-        raise ConfigError('sinks', 'mcap:', "'mcap:PATH.mcap'")
+        raise ConfigError('mcap', '', "a path 'PATH.mcap'")
     try:
         check_output(arg)
     except OutputPathError as exc:
-        raise ConfigError('sinks', f'mcap:{arg}', f'a file that can be written ({exc})') from None
+        raise ConfigError('mcap', arg, f'a file that can be written ({exc})') from None
     custom, records = {}, {}
     cfg = getattr(node, 'cfg', None)
     if cfg is not None:
@@ -218,16 +208,15 @@ def _parse_rerun(arg: str) -> Dict[str, Any]:
         try:
             return {'serve': True, 'port': int(value) if value else 9876}
         except ValueError:
-            raise ConfigError('sinks', f'rerun:{arg}', 'rerun:serve=PORT') from None
+            raise ConfigError('rerun', arg, "'serve=PORT'") from None
     if arg.endswith('.rrd'):
         return {'rrd': arg}
-    raise ConfigError('sinks', f'rerun:{arg}', "'rerun:FILE.rrd', 'rerun:connect[=URL]' or "
-                      "'rerun:serve[=PORT]'")
+    raise ConfigError('rerun', arg, "'FILE.rrd', 'connect[=URL]' or 'serve[=PORT]'")
 
 
 def rerun_sink(node: Any, arg: str) -> Any:
     """
-    Monitor sink ``rerun:FILE.rrd`` | ``rerun:connect[=URL]`` | ``rerun:serve[=PORT]``.
+    Open the recorder output ``rerun`` = ``FILE.rrd`` | ``connect[=URL]`` | ``serve[=PORT]``.
 
     Uses ``node.model`` (if the node has one) for the corridor layout and the exaggeration.
     """
@@ -241,7 +230,7 @@ def rerun_sink(node: Any, arg: str) -> Any:
         try:
             check_output(dest['rrd'])
         except OutputPathError as exc:
-            raise ConfigError('sinks', f'rerun:{arg}',
+            raise ConfigError('rerun', arg,
                               f'a file that can be written ({exc})') from None
     model = getattr(node, 'model', None)
     kwargs: Dict[str, Any] = {}

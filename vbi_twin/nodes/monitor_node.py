@@ -6,8 +6,8 @@ It reads, in blocks of consecutive steps from the bridge (``/vbi/steps``,
 contact forces that produced it, and evaluates the quasi-static midspan deflection and moment
 of the same deck model under the static axle loads at the same positions (influence vectors of
 :func:`vbi_twin.core.impact.influence_vectors`).  It does not read the per-step topics
-(``/vbi/midspan``, ``/vbi/axles``) unless it has sinks to pass them to (a recorder of raw
-samples, the ``mcap:`` sink, subscribes by itself).
+(``/vbi/midspan``, ``/vbi/axles``); recording is the recorder node's
+(:mod:`vbi_twin.nodes.recorder_node`).
 
 - Running 1+IM = max |dynamic| / max |quasi-static| since the start of the current crossing,
   on ``/vbi/impact_factor`` every ``publish_period`` (sim s).
@@ -24,7 +24,6 @@ samples, the ``mcap:`` sink, subscribes by itself).
 
 At the end of the run (the bridge reports 'finished') the monitor writes ``result_file``: the
 same keys as ``vbi-twin crossing --json`` for the whole run, plus the crossings and the faults.
-Messages are also handed to the configured sinks (:mod:`vbi_twin.nodes.sinks`).
 
 Each finished crossing also goes to ``/vbi/crossings`` (one JSON object) and, with
 ``crossings_csv``, to a CSV summary (a row per crossing, written as it ends).  With ``traffic``
@@ -41,7 +40,6 @@ from typing import Any, Dict, List, Optional
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 import numpy as np
-from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray, String
 
@@ -57,16 +55,10 @@ from vbi_twin.nodes import step_block as sb
 from vbi_twin.nodes.crossing_state import BlockSequence, Extremes, GAP, gap_reason, LATE
 from vbi_twin.nodes.params import flag, number, Setting, text
 from vbi_twin.nodes.runtime import duration, run, TwinNode
-from vbi_twin.nodes.sinks import open_sinks, wants_messages
 
 HARDWARE_ID = 'vbi_twin/monitor'
 #: Positions (m) below which a slot axle counts as parked (:data:`vbi_twin.core.slots.PARK`).
 PARK_BELOW = 0.5 * PARK
-#: Topics of the bridge and the trucks: once none has a publisher, their nodes have exited
-#: (each waits until its readers acknowledged every sample first).
-WRITERS = (m.STEPS, m.MIDSPAN, m.AXLES, m.AXLES_BLOCK)
-#: Wall s without a message after which the sinks close once the writers have left.
-SETTLE_GONE = 0.1
 #: Queued messages that trigger a drain (besides the 10 ms timer).
 QUEUE = 256
 
@@ -82,15 +74,8 @@ class MonitorNode(TwinNode):
                 number(0.0, lo_open=True)),
         Setting('history_dir', '', 'directory for midspans.csv and histories.npz of the run '
                 '(empty: none)', text),
-        Setting('sinks', '', "comma-separated sink specs 'scheme:argument' (empty: none)", text),
         Setting('finish_grace', 30.0, "wall s without progress, once the bridge has reported "
                 "'finished', after which the missing steps are given up", number(0.0)),
-        Setting('sink_settle', 1.0, 'wall s without a new message after which the sinks are '
-                'closed at the end of a run (what is still in flight gets recorded; 0.1 s '
-                'once the bridge and the trucks have exited)',
-                number(0.0)),
-        Setting('sink_timeout', 30.0, 'wall s at most that the end of a run waits for the '
-                'sinks to settle', number(0.0)),
         Setting('exit_when_done', True, 'exit once the run is finished', flag),
         Setting('crossings_csv', '', 'CSV file to append a row to at the end of every crossing '
                 '(empty: none)', text),
@@ -180,13 +165,6 @@ class MonitorNode(TwinNode):
             self.create_subscription(JointState, m.TRAFFIC_LOADS, self._on_plan, m.STEP_QOS,
                                      raw=True)
         self.reader = m.JointStateReader()
-        self.t_finalized: Optional[float] = None
-        # per-step messages this node forwarded to its sinks: a recorder must have as many
-        self.n_received = {m.MIDSPAN: 0, m.AXLES: 0}
-        self.t_sink_msg = time.monotonic()
-        self.sinks = open_sinks(self, s['sinks'])
-        if any(wants_messages(sink) for sink in self.sinks):
-            self._subscribe_for_sinks()
         self.create_subscription(Float64MultiArray, m.STEPS, self._on_steps, m.STEP_QOS)
         self.create_subscription(DiagnosticArray, m.DIAGNOSTICS, self._on_diagnostics,
                                  m.DIAG_QOS)
@@ -194,50 +172,6 @@ class MonitorNode(TwinNode):
         self.create_timer(0.01, self._drain)
         self.create_timer(s['diagnostics_period'], self._periodic_diagnostics)
         self.get_logger().info(f'monitoring {len(self.names)} trucks, 1+IM limit {self.limit:g}')
-
-    # --- sinks ---------------------------------------------------------------------------------
-    def _subscribe_for_sinks(self) -> None:
-        """Pass the bridge's and trucks' topics to the sinks (the per-step ones included)."""
-        self.create_subscription(JointState, m.MIDSPAN, self._per_step(m.MIDSPAN), m.STEP_QOS,
-                                 raw=True)
-        self.create_subscription(JointState, m.AXLES, self._per_step(m.AXLES), m.STEP_QOS,
-                                 raw=True)
-        topics = [(m.SURFACE, JointState, m.EXCHANGE_QOS),
-                  (m.SURFACE_SLOPE, JointState, m.SLOW_QOS)]
-        topics += [(m.shape_topic(n), m.PolygonStamped, m.SLOW_QOS)
-                   for n in ('deck', 'slab1', 'slab2') if self.model.structure.has(n)]
-        topics += [(m.truck_state_topic(v), JointState, m.SLOW_QOS) for v in self.names]
-        for topic, mtype, qos in topics:
-            self.create_subscription(mtype, topic, self._forwarder(topic), qos)
-
-    def _per_step(self, topic: str):
-        """Forward a per-step topic (counted: the recorders must have as many at the end)."""
-        def forward(raw: bytes) -> None:
-            self.n_received[topic] += 1
-            try:
-                k = m.stamp_step(self.reader.decode(raw), self.dt)
-            except m.Rejected as err:
-                self._reject(err, topic)
-                return
-            self._to_sinks(topic, deserialize_message(raw, JointState), k * self.dt)
-        return forward
-
-    def _forwarder(self, topic: str):
-        def forward(msg: Any) -> None:
-            self._to_sinks(topic, msg, m.stamp_seconds(msg.header.stamp))
-        return forward
-
-    def _to_sinks(self, topic: str, msg: Any, t: float, own: bool = False) -> None:
-        if not own:                      # (what the monitor publishes is not still arriving)
-            self.t_sink_msg = time.monotonic()
-        for sink in self.sinks:
-            try:
-                sink.on_message(topic, msg, t)
-            except Exception as exc:  # noqa: BLE001 - a failing sink must not stop the monitor
-                self.get_logger().error(f'sink {type(sink).__name__} failed on {topic}: {exc}; '
-                                        'removed')
-                self.sinks.remove(sink)
-                break
 
     # --- incoming ------------------------------------------------------------------------------
     def _reject(self, err: m.Rejected, topic: str) -> None:
@@ -314,8 +248,6 @@ class MonitorNode(TwinNode):
                 self.bridge_final = int(values.get('step', '0'))
                 self.bridge_failed = st.message if state == 'failed' else ''
                 self.t_bridge_final = time.monotonic()
-        if self.sinks:
-            self._to_sinks(m.DIAGNOSTICS, msg, m.stamp_seconds(msg.header.stamp))
         self._process()
 
     def _on_admission(self, msg: String) -> None:
@@ -637,8 +569,6 @@ class MonitorNode(TwinNode):
                       c.end * self.dt)
         text_msg = String(data=json.dumps(entry))
         self._send(self.pub_crossings, text_msg)
-        if self.sinks:
-            self._to_sinks(m.CROSSINGS, text_msg, c.end * self.dt, own=True)
         if self.crossings_csv is not None:
             self.crossings_csv.write(mr.csv_row(entry, self.limit))
         text = mr.crossing_text(entry, self.limit)
@@ -654,16 +584,10 @@ class MonitorNode(TwinNode):
             pub.publish(msg)
 
     def _publish(self, pub, topic: str, value: float, t: float) -> None:
-        msg = Float64(data=float(value))
-        self._send(pub, msg)
-        if self.sinks:
-            self._to_sinks(topic, msg, t, own=True)
+        self._send(pub, Float64(data=float(value)))
 
     # --- end of run ----------------------------------------------------------------------------
     def _poll(self) -> None:
-        if self.t_finalized is not None:
-            self._settle_sinks()
-            return
         if self.finished or self.bridge_final is None:
             return
         if time.monotonic() - max(self.t_bridge_final, self.t_progress) \
@@ -696,28 +620,10 @@ class MonitorNode(TwinNode):
         mr.write_history(self.settings['history_dir'], self.ids, self.history)
         self.write_result(res)
         self._publish_diagnostics()
+        if self.crossings_csv is not None:
+            self.crossings_csv.close()
         if self.context.ok():
             self.pub_diag.wait_for_all_acked(timeout=duration(0.5))
-        self.t_finalized = time.monotonic()
-        self._settle_sinks()
-
-    def _settle_sinks(self) -> None:
-        """Close the sinks once what is in flight has arrived, then end (if asked to)."""
-        now = time.monotonic()
-        idle = min([now - self.t_sink_msg]
-                   + [s.idle_s() for s in self.sinks if hasattr(s, 'idle_s')])
-        # a recorder has every per-step message the monitor had (a sample that the writer
-        # repairs comes up to a heartbeat period, 3 s, late, and holds back the later ones)
-        behind = any(getattr(s, 'counts', {}).get(topic, n) < n for s in self.sinks
-                     for topic, n in self.n_received.items())
-        settle = self.settings['sink_settle']
-        if self.sinks and not behind and idle >= min(settle, SETTLE_GONE) \
-                and not any(self.count_publishers(t) for t in WRITERS):
-            settle = 0.0                 # the writers left, after their readers had it all
-        if self.sinks and (idle < settle or behind) \
-                and now - self.t_finalized < self.settings['sink_timeout']:
-            return
-        self._close_sinks()
         if self.settings['exit_when_done']:
             self.done = True
 
@@ -779,8 +685,8 @@ class MonitorNode(TwinNode):
             dropped={self.names[v]: last for v, last in self.dropped.items()})
 
     def _periodic_diagnostics(self) -> None:
-        # once finished, the last status has gone out: no more traffic for the recorders
-        if self.t_finalized is None:
+        # once finished, the last status has gone out
+        if not self.finished:
             self._publish_diagnostics()
 
     def _publish_diagnostics(self) -> None:
@@ -839,18 +745,6 @@ class MonitorNode(TwinNode):
                               head + ('; ' + '; '.join(problems) if problems else ''), values)
         msg = m.diagnostic_array(m.step_stamp(max(self.next_k - 1, 0), self.dt), [status])
         self._send(self.pub_diag, msg)
-        if self.sinks:
-            self._to_sinks(m.DIAGNOSTICS, msg, m.stamp_seconds(msg.header.stamp), own=True)
-
-    def _close_sinks(self) -> None:
-        if self.crossings_csv is not None:
-            self.crossings_csv.close()
-        for sink in self.sinks:
-            try:
-                sink.close()
-            except Exception as exc:  # noqa: BLE001 - report and go on closing the others
-                self.get_logger().error(f'closing sink {type(sink).__name__}: {exc}')
-        self.sinks = []
 
     def finish(self, interrupted: bool) -> None:
         """Write what the monitor has when the run stopped early (interrupted)."""
@@ -861,7 +755,8 @@ class MonitorNode(TwinNode):
                 self.get_logger().error(f'while taking the last messages: {exc}')
             mr.write_history(self.settings['history_dir'], self.ids, self.history)
             self.write_result(self.result())
-        self._close_sinks()
+        if self.crossings_csv is not None:
+            self.crossings_csv.close()
 
 
 def _float(text_value: Optional[str]) -> float:

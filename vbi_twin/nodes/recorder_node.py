@@ -1,0 +1,181 @@
+"""
+Recorder node: the live twin's topics into an MCAP file and/or a rerun recording.
+
+``mcap`` (a path) records every twin topic found on the graph (``/vbi/*``, ``/clock``,
+``/diagnostics``) from raw subscriptions, in rosbag2's layout
+(:class:`vbi_twin.io.ros_record.TopicRecorder`), with the configuration stored for
+``vbi-twin replay --resimulate``.  ``rerun`` (``FILE.rrd``, ``connect[=URL]`` or
+``serve[=PORT]``) logs the deflections, contact forces, shapes and 1+IM to rerun
+(:class:`vbi_twin.io.mcap_rerun.RerunTopicSink`).
+
+The node ends by itself when the run is over (:mod:`vbi_twin.nodes.run_end`): the bridge,
+the truck nodes and the monitor have left the graph (or the bridge has reported the end and
+the others have left) and nothing new has arrived for ``settle`` wall seconds; ``end_timeout``
+after the end of the run it closes the recordings anyway.  ``result_file`` gets the messages
+recorded per topic.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from typing import Any, Dict, List, Optional
+
+from diagnostic_msgs.msg import DiagnosticArray
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64
+
+from vbi_twin.core.errors import ConfigError
+from vbi_twin.io.ros_record import mcap_sink, rerun_sink
+from vbi_twin.nodes import messages as m
+from vbi_twin.nodes.params import flag, number, Setting, text
+from vbi_twin.nodes.run_end import COMPLETE, EndRule, RunEnd
+from vbi_twin.nodes.runtime import run, TwinNode
+
+BRIDGE_HARDWARE_ID = 'vbi_twin/bridge'
+
+
+class RecorderNode(TwinNode):
+    """Records the twin's topics until the run is over."""
+
+    SETTINGS = (
+        Setting('mcap', '', 'MCAP file to record every twin topic to (empty: none)', text),
+        Setting('rerun', '', "rerun destination: 'FILE.rrd', 'connect[=URL]' or "
+                "'serve[=PORT]' (empty: none)", text),
+        Setting('settle', 0.25, 'wall s without a new message, once the twin nodes have '
+                'left, after which the recordings are closed', number(0.0)),
+        Setting('end_timeout', 30.0, 'wall s after the end of the run after which the '
+                'recordings are closed whatever is still on the graph', number(0.0)),
+        Setting('exit_when_done', True, 'exit once the recordings are closed', flag),
+    )
+
+    def __init__(self) -> None:
+        super().__init__('vbi_recorder')
+        s = self.settings
+        if not (s['mcap'] or s['rerun']):
+            raise ConfigError('mcap', '', "a path, or a 'rerun' destination (nothing to record)")
+        self.end = RunEnd(EndRule(s['settle'], s['end_timeout']))
+        self.verdict = ''
+        self.t_last = time.monotonic()
+        self.t_sim = 0.0
+        self.forwarded: Dict[str, int] = {}
+        self.model = None
+        self.viewer = None
+        if s['rerun']:
+            from vbi_twin.core.model import build_model
+            self.model = build_model(self.cfg)
+            self.viewer = rerun_sink(self, s['rerun'])
+            self._subscribe_viewer()
+        self.recorder = mcap_sink(self, s['mcap']) if s['mcap'] else None
+        self.create_subscription(DiagnosticArray, m.DIAGNOSTICS, self._on_diagnostics,
+                                 m.DIAG_QOS)
+        self.create_timer(0.1, self._poll)
+        what = [x for x in (s['mcap'], s['rerun'] and f'rerun {s["rerun"]}') if x]
+        self.get_logger().info(f'recording to {" and ".join(what)}')
+
+    # --- rerun ---------------------------------------------------------------------------------
+    def _subscribe_viewer(self) -> None:
+        """Subscribe to what the rerun sink draws (decoded messages)."""
+        topics = [(m.MIDSPAN, JointState, m.STEP_QOS), (m.AXLES, JointState, m.STEP_QOS),
+                  (m.SURFACE, JointState, m.EXCHANGE_QOS),
+                  (m.SURFACE_SLOPE, JointState, m.SLOW_QOS),
+                  (m.IMPACT, Float64, m.SLOW_QOS), (m.IMPACT_CROSSING, Float64, m.SLOW_QOS)]
+        topics += [(m.shape_topic(n), m.PolygonStamped, m.SLOW_QOS)
+                   for n in ('deck', 'slab1', 'slab2') if self.model.structure.has(n)]
+        for topic, mtype, qos in topics:
+            self.create_subscription(mtype, topic, self._forwarder(topic), qos)
+
+    def _forwarder(self, topic: str):
+        def forward(msg: Any) -> None:
+            header = getattr(msg, 'header', None)
+            if header is not None:         # (a Float64 carries no time: the latest one seen)
+                self.t_sim = m.stamp_seconds(header.stamp)
+            self._to_viewer(topic, msg, self.t_sim)
+        return forward
+
+    def _to_viewer(self, topic: str, msg: Any, t: float) -> None:
+        self.t_last = time.monotonic()
+        if self.viewer is None:
+            return
+        self.forwarded[topic] = self.forwarded.get(topic, 0) + 1
+        try:
+            self.viewer.on_message(topic, msg, t)
+        except Exception as exc:  # noqa: BLE001 - a failing viewer must not stop the recording
+            self.get_logger().error(f'rerun failed on {topic}: {exc}; no more rerun output')
+            self._close_viewer()
+
+    def _close_viewer(self) -> None:
+        viewer, self.viewer = self.viewer, None
+        if viewer is not None:
+            try:
+                viewer.close()
+            except Exception as exc:  # noqa: BLE001 - report and go on closing the MCAP file
+                self.get_logger().error(f'closing the rerun recording: {exc}')
+
+    # --- end of run ----------------------------------------------------------------------------
+    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        for st in msg.status:
+            if st.hardware_id == BRIDGE_HARDWARE_ID:
+                self.end.bridge_state(m.status_values(st).get('state', ''))
+        if self.viewer is not None:
+            self._to_viewer(m.DIAGNOSTICS, msg, m.stamp_seconds(msg.header.stamp))
+
+    def idle_s(self) -> float:
+        """Wall s since the last message recorded or drawn."""
+        idle = time.monotonic() - self.t_last
+        return min(idle, self.recorder.idle_s()) if self.recorder is not None else idle
+
+    def _poll(self) -> None:
+        if self.verdict:
+            return
+        nodes = self.get_node_names()
+        verdict = self.end.update(time.monotonic(), nodes, self.idle_s())
+        if verdict is None:
+            return
+        self.verdict = verdict
+        if verdict != COMPLETE:
+            self.get_logger().warning(
+                f'closing the recordings {self.settings["end_timeout"]:g} s after the end of '
+                f'the run, still on the graph: {self.end.waiting_for(nodes)}')
+        self._close()
+        if self.settings['exit_when_done']:
+            self.done = True
+
+    def _close(self) -> None:
+        self._close_viewer()
+        if self.recorder is not None:
+            self.recorder.close()
+        res = self.result()
+        counts = res['messages'] or res['rerun_messages']
+        self.get_logger().info(f'recording closed ({res["end"]}): {sum(counts.values())} '
+                               f'messages on {len(counts)} topics')
+        self.write_result(res)
+
+    def result(self) -> Dict[str, Any]:
+        """Return the result file's content: destinations and messages per topic."""
+        rec = self.recorder
+        return {
+            'mcap': self.settings['mcap'], 'rerun': self.settings['rerun'],
+            'messages': dict(sorted(rec.counts.items())) if rec is not None else {},
+            'rerun_messages': dict(sorted(self.forwarded.items())),
+            'end': self.verdict or 'stopped',
+        }
+
+    def progress_text(self) -> str:
+        """Return the messages recorded so far, for the heartbeat file."""
+        n = sum(self.recorder.counts.values()) if self.recorder is not None else 0
+        return f'{"closed" if self.verdict else "recording"} {n} messages'
+
+    def finish(self, interrupted: bool) -> None:
+        """Close the recordings when the node was stopped before the end of the run."""
+        if not self.verdict:
+            self._close()
+
+
+def main(args: Optional[List[str]] = None) -> int:
+    """Entry point of ``recorder_node`` / ``python -m vbi_twin.nodes.recorder_node``."""
+    return run(RecorderNode, 'recorder_node', args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())
