@@ -258,9 +258,8 @@ def test_crossing_state_is_ros_free():
 def test_end_of_run_is_not_held_back_by_the_monitors_own_diagnostics(monitor):
     cfg = VbiConfig()
     res = simulate(cfg, build_model(cfg))
-    period = 0.15                                   # faster than the settle time
-    node = monitor(cfg, sinks='memory:', sink_settle=0.3, sink_timeout=30.0,
-                   diagnostics_period=period)
+    period = 0.15
+    node = monitor(cfg, diagnostics_period=period)
     (diag_timer,) = [t for t in node.timers
                      if abs(t.timer_period_ns - period * 1e9) < 1e3]
     feed(node, blocks_of(*rows_of(res)), len(res.t) - 1)
@@ -272,19 +271,6 @@ def test_end_of_run_is_not_held_back_by_the_monitors_own_diagnostics(monitor):
             diag_timer.callback()
             next_diag = now + period
         node._poll()
-        time.sleep(0.02)
-    assert node.done and time.monotonic() - t0 < 1.0
-    assert node.sinks == []                         # closed
-
-
-def test_sinks_close_soon_once_the_bridge_and_the_trucks_have_left(monitor):
-    cfg = VbiConfig()
-    res = simulate(cfg, build_model(cfg))
-    node = monitor(cfg, sinks='memory:', sink_settle=10.0, sink_timeout=30.0)
-    feed(node, blocks_of(*rows_of(res)), len(res.t) - 1)
-    t0 = time.monotonic()
-    while not node.done and time.monotonic() - t0 < 3.0:
-        node._poll()                                # nobody publishes steps or axles here
         time.sleep(0.02)
     assert node.done and time.monotonic() - t0 < 1.0
 

@@ -1,10 +1,10 @@
 """
-Recording a live ROS 2 graph: raw subscriptions into MCAP, and the monitor's rerun sink.
+Recording a live ROS 2 graph: raw subscriptions into MCAP, and the recorder's rerun output.
 
 In one process, a publisher node sends twin messages (JointState, Float64, Clock with a
 best-effort QoS); :class:`TopicRecorder` finds the topics on the graph, records the raw CDR,
 and the file is read back with ``rosbags``: every message, the same values, the offered QoS.
-The rerun sink factory is fed rclpy message objects as the monitor would.
+The rerun output is fed rclpy message objects as the recorder node forwards them.
 """
 
 import os
@@ -114,7 +114,7 @@ def test_recorder_writes_what_is_published(ros, tmp_path):
     assert [m.data for _, m in got['/vbi/impact_factor']] == [1.0 + 1e-3 * k for k in range(n)]
 
 
-def test_rerun_sink_factory_takes_monitor_messages(tmp_path):
+def test_rerun_sink_factory_takes_recorder_messages(tmp_path):
     from geometry_msgs.msg import Point32, PolygonStamped
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64
@@ -125,11 +125,11 @@ def test_rerun_sink_factory_takes_monitor_messages(tmp_path):
 
     cfg = with_overrides(VbiConfig(), {'deck.n_elements': 10, 'slab.n_elements': 4})
 
-    class FakeMonitor:
+    class FakeRecorder:
         model = build_model(cfg)
 
-    out = tmp_path / 'monitor.rrd'
-    sink = rerun_sink(FakeMonitor(), str(out))
+    out = tmp_path / 'recorder.rrd'
+    sink = rerun_sink(FakeRecorder(), str(out))
     for k in range(100):  # 0.1 s at 1 kHz; decimated to 100 Hz
         t = k * 1e-3
         js = JointState(name=['hl93/0'], position=[10.0 + 0.03 * k], velocity=[27.8],

@@ -24,7 +24,6 @@ from vbi_twin.core.config import VbiConfig
 from vbi_twin.core.errors import ConfigError
 from vbi_twin.io.config import load_config, to_params
 from vbi_twin.nodes import messages as m
-from vbi_twin.nodes.sinks import MemorySink, open_sinks
 
 ROOT = Path(__file__).resolve().parents[1]
 YANG = str(ROOT / 'config' / 'yang2004.yaml')
@@ -76,7 +75,7 @@ NODE_CASES = [
     ('bridge_node', ['-p', 'truck_timeout:=-2.0'], 'truck_timeout'),
     ('truck_node', ['-p', 'vehicle_subset:=[ghost]'], 'vehicle_subset'),
     ('monitor_node', ['-p', 'impact_limit:=0.0'], 'impact_limit'),
-    ('monitor_node', ['-p', 'sinks:=nowhere:x'], 'sinks'),
+    ('recorder_node', ['-p', 'rerun:=nowhere'], 'rerun'),
 ]
 
 
@@ -169,18 +168,6 @@ def test_axle_ids_name_vehicles_and_axles():
     assert ids == ['hl93/0', 'hl93/1', 'hl93/2']
     assert m.split_axle_id('my/truck/2') == ('my/truck', '2')
     assert isinstance(cfg, VbiConfig)
-
-
-def test_sinks_are_built_from_specs():
-    sinks = open_sinks(None, 'memory:, memory:x')
-    assert len(sinks) == 2 and all(isinstance(s, MemorySink) for s in sinks)
-    sinks[0].on_message('/t', 1, 0.5)
-    assert sinks[0].messages == [('/t', 0.5, 1)]
-    assert open_sinks(None, '') == []
-    with pytest.raises(ConfigError):
-        open_sinks(None, 'nowhere:x')
-    with pytest.raises(ConfigError):
-        open_sinks(None, 'memory')
 
 
 def test_launch_file_matches_the_nodes():
