@@ -12,8 +12,10 @@ Recording benchmarks: MCAP write cost per message and ``to-rrd`` of a 60 s sessi
    ``--record``, in alternating pairs (``--pairs``, default 3); per pair the ratio of the
    launcher's whole wall time (start to exit, what a user waits for: node start-up, the run
    and the end of the recording) and of the bridge's run alone (``wall_s``); the medians.
+   With ``--record`` the launcher starts a fifth process, the recorder node.
 
-Usage: ``.venv/bin/python benchmarks/bench_record.py [--seconds 60] [--pairs 3] [--json]``.
+Usage: ``.venv/bin/python benchmarks/bench_record.py [--seconds 60] [--pairs 3] [--json]
+[--no-launch | --launch-only]``.
 """
 
 import argparse
@@ -132,12 +134,14 @@ def main(argv=None):
     ap.add_argument('--json', action='store_true', help='print one JSON object')
     ap.add_argument('--no-launch', action='store_true',
                     help='skip the recording overhead on the launched lockstep twin')
+    ap.add_argument('--launch-only', action='store_true',
+                    help='only the recording overhead on the launched lockstep twin')
     ap.add_argument('--pairs', type=int, default=3,
                     help='launches with and without --record, alternating (default 3)')
     args = ap.parse_args(argv)
     with tempfile.TemporaryDirectory() as tmp:
-        write = bench_write(tmp)
-        conv = bench_to_rrd(tmp, args.seconds)
+        write = {} if args.launch_only else bench_write(tmp)
+        conv = None if args.launch_only else bench_to_rrd(tmp, args.seconds)
         over = None if args.no_launch else bench_record_overhead(tmp, args.pairs)
     if args.json:
         sys.stdout.write(json.dumps({'write': write, 'to_rrd': conv, 'record_overhead': over},
@@ -148,11 +152,12 @@ def main(argv=None):
         sys.stdout.write(f'  {label:46s} {r["bytes"]:5d} B  write {r["write_us"]:6.2f} us  '
                          f'(encode with mcap_ros2 {r["encode_us"]:6.1f} us)  '
                          f'{r["file_bytes_per_msg"]:6.1f} B/msg on disk\n')
-    sys.stdout.write(
-        f'to-rrd of a {conv["sim_seconds"]:.1f} s session ({conv["messages"]} messages, '
-        f'{conv["mcap_bytes"] / 1e6:.1f} MB MCAP -> {conv["rrd_bytes"] / 1e6:.1f} MB rrd): '
-        f'{conv["to_rrd_s"]:.2f} s (limit 10 s: '
-        f'{"OK" if conv["to_rrd_s"] < 10.0 else "TOO SLOW"})\n')
+    if conv:
+        sys.stdout.write(
+            f'to-rrd of a {conv["sim_seconds"]:.1f} s session ({conv["messages"]} messages, '
+            f'{conv["mcap_bytes"] / 1e6:.1f} MB MCAP -> {conv["rrd_bytes"] / 1e6:.1f} MB rrd):'
+            f' {conv["to_rrd_s"]:.2f} s (limit 10 s: '
+            f'{"OK" if conv["to_rrd_s"] < 10.0 else "TOO SLOW"})\n')
     if over:
         med = (lambda key: float(np.median(over[key])))
         sys.stdout.write(
@@ -162,7 +167,7 @@ def main(argv=None):
             f'{"OK" if over["launch_ratio"] <= 1.2 else "TOO SLOW"}); the bridge\'s run '
             f'{med("run_plain_s"):.2f} s vs {med("run_record_s"):.2f} s -> '
             f'x{over["run_ratio"]:.2f}\n')
-    return 0 if conv['to_rrd_s'] < 10.0 else 1
+    return 0 if conv is None or conv['to_rrd_s'] < 10.0 else 1
 
 
 if __name__ == '__main__':
