@@ -101,8 +101,8 @@ def bench_to_rrd(tmp, seconds):
 
 def _launch_wall(record, tmp):
     """Return (launcher wall s, bridge run wall s) of a lockstep case-study launch."""
-    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
-               ROS_DOMAIN_ID=str(100 + (os.getpid() + 53) % 101))
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    env.setdefault('ROS_DOMAIN_ID', str(100 + (os.getpid() + 53) % 101))
     env.setdefault('AMENT_PREFIX_PATH', sys.prefix)
     cmd = [sys.executable, '-m', 'vbi_twin.cli', 'launch', '--json', '--quiet']
     if record:
