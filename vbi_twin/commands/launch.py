@@ -246,8 +246,9 @@ def nested(flat: Dict[str, Any]) -> Dict[str, Any]:
 
 def plan_nodes(cfg: VbiConfig, args: argparse.Namespace, run_dir: Path) -> List[NodeSpec]:
     """
-    Node processes of a run: the bridge, ``--trucks`` truck nodes, the monitor and, with
-    ``--record`` or ``--rrd``, the recorder.
+    Node processes of a run: the bridge, ``--trucks`` truck nodes, the monitor, the recorder.
+
+    The recorder only with ``--record`` or ``--rrd``.
 
     Raises
     ------

@@ -77,7 +77,7 @@ def collect_result(cfg: VbiConfig, nodes: List[Any], args: argparse.Namespace,
 
 
 def _recorder(spec: Any) -> Any:
-    """The recorder's outputs and messages per topic (None: no recorder in the run)."""
+    """Return the recorder's outputs and messages per topic (None: no recorder in the run)."""
     if spec is None:
         return None
     rec = read_json(spec.result_file)
