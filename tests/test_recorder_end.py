@@ -111,7 +111,7 @@ def test_the_recorder_is_planned_only_with_record_or_rrd(tmp_path):
     nodes = plan_nodes(cfg, _args(record='run.mcap', rrd='run.rrd'), tmp_path)
     assert [s.name for s in nodes] == ['vbi_bridge', 'vbi_truck_0', 'vbi_monitor', RECORDER]
     rec = nodes[-1]
-    assert rec.module == 'recorder_node'
+    assert rec.module == 'recorder_node' and rec.settings['nice'] == launch.RECORDER_NICE
     assert rec.settings['mcap'] == str(Path('run.mcap').resolve())
     assert rec.settings['rerun'] == str(Path('run.rrd').resolve())
     assert 'sinks' not in nodes[2].settings

@@ -57,6 +57,8 @@ TRAFFIC_RECORDS = '/vbi/traffic/records'
 _NAME = re.compile(r'^[A-Za-z][A-Za-z0-9_]*$')
 #: Wall seconds the monitor may take to finish after the bridge.
 FINISH_TIMEOUT = 90.0
+#: CPU niceness of the recorder process: the bridge and the trucks set the pace.
+RECORDER_NICE = 10
 #: Largest ROS domain id whose Fast DDS ports fit in the UDP port range.
 MAX_DOMAIN_ID = 232
 
@@ -309,7 +311,8 @@ def plan_nodes(cfg: VbiConfig, args: argparse.Namespace, run_dir: Path) -> List[
             **common, 'heartbeat_file': str(run_dir / f'{RECORDER}.alive'),
             'mcap': str(Path(args.record).resolve()) if recorders else '',
             'rerun': str(Path(args.rrd).resolve()) if forwarders else '',
-            'exit_when_done': True, 'result_file': str(run_dir / 'recorder.json')},
+            'nice': RECORDER_NICE, 'exit_when_done': True,
+            'result_file': str(run_dir / 'recorder.json')},
             str(run_dir / 'recorder.json')))
     return nodes
 

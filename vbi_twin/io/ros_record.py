@@ -164,7 +164,7 @@ class TopicRecorder:
         self.writer.close()
 
 
-def mcap_sink(node: Any, arg: str) -> TopicRecorder:
+def mcap_sink(node: Any, arg: str, discover_period_s: float = 0.5) -> TopicRecorder:
     """
     Open the recorder output ``mcap`` = ``PATH``: the twin topics of the graph, to ``PATH``.
 
@@ -172,7 +172,8 @@ def mcap_sink(node: Any, arg: str) -> TopicRecorder:
     twice, where ``vbi-twin replay --resimulate`` finds it: in an MCAP metadata record
     ``vbi_twin`` (key ``config``) written when the file opens (so that a recording recovered
     after a crash keeps it), and in the rosbag2 metadata ``custom_data`` (key
-    ``vbi_twin.config``) written when it is finished.
+    ``vbi_twin.config``) written when it is finished.  ``discover_period_s``: wall s between
+    looks at the graph for new topics (:class:`TopicRecorder`).
 
     Raises
     ------
@@ -196,7 +197,8 @@ def mcap_sink(node: Any, arg: str) -> TopicRecorder:
         text = dump_yaml(cfg)
         custom[CONFIG_KEY] = text
         records[METADATA_NAME] = {'config': text}
-    return TopicRecorder(node, arg, custom_data=custom, metadata=records)
+    return TopicRecorder(node, arg, custom_data=custom, metadata=records,
+                         discover_period_s=discover_period_s)
 
 
 def _parse_rerun(arg: str) -> Dict[str, Any]:

@@ -12,11 +12,14 @@ The node ends by itself when the run is over (:mod:`vbi_twin.nodes.run_end`): th
 the truck nodes and the monitor have left the graph (or the bridge has reported the end and
 the others have left) and nothing new has arrived for ``settle`` wall seconds; ``end_timeout``
 after the end of the run it closes the recordings anyway.  ``result_file`` gets the messages
-recorded per topic.
+recorded per topic.  ``nice`` lowers the process's CPU priority (the launcher sets 10): the
+recorder takes what the twin publishes as the cores allow, and the lockstep exchange between
+the bridge and the trucks, which is what sets the pace, is served first.
 """
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 from typing import Any, Dict, List, Optional
@@ -28,11 +31,14 @@ from std_msgs.msg import Float64
 from vbi_twin.core.errors import ConfigError
 from vbi_twin.io.ros_record import mcap_sink, rerun_sink
 from vbi_twin.nodes import messages as m
-from vbi_twin.nodes.params import flag, number, Setting, text
+from vbi_twin.nodes.params import flag, integer, number, Setting, text
 from vbi_twin.nodes.run_end import COMPLETE, EndRule, RunEnd
 from vbi_twin.nodes.runtime import run, TwinNode
 
 BRIDGE_HARDWARE_ID = 'vbi_twin/bridge'
+#: Wall s between looks at the graph for new topics: the bridge and the trucks wait for the
+#: recorder's subscriptions before they start, so a new publisher is found at once.
+DISCOVER_PERIOD = 0.05
 
 
 class RecorderNode(TwinNode):
@@ -47,6 +53,9 @@ class RecorderNode(TwinNode):
         Setting('end_timeout', 30.0, 'wall s after the end of the run after which the '
                 'recordings are closed whatever is still on the graph', number(0.0)),
         Setting('exit_when_done', True, 'exit once the recordings are closed', flag),
+        Setting('nice', 0, 'added to the CPU niceness of the process (0-19: a lower priority, '
+                'so that the bridge and the trucks get the CPU first; the reliable topics are '
+                'flow-controlled, nothing is lost)', integer(0, 19)),
     )
 
     def __init__(self) -> None:
@@ -54,6 +63,8 @@ class RecorderNode(TwinNode):
         s = self.settings
         if not (s['mcap'] or s['rerun']):
             raise ConfigError('mcap', '', "a path, or a 'rerun' destination (nothing to record)")
+        if s['nice']:
+            os.nice(s['nice'])
         self.end = RunEnd(EndRule(s['settle'], s['end_timeout']))
         self.verdict = ''
         self.t_last = time.monotonic()
@@ -66,7 +77,7 @@ class RecorderNode(TwinNode):
             self.model = build_model(self.cfg)
             self.viewer = rerun_sink(self, s['rerun'])
             self._subscribe_viewer()
-        self.recorder = mcap_sink(self, s['mcap']) if s['mcap'] else None
+        self.recorder = mcap_sink(self, s['mcap'], DISCOVER_PERIOD) if s['mcap'] else None
         self.create_subscription(DiagnosticArray, m.DIAGNOSTICS, self._on_diagnostics,
                                  m.DIAG_QOS)
         self.create_timer(0.1, self._poll)
