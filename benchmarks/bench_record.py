@@ -109,18 +109,30 @@ def _launch_wall(record, tmp):
         cmd += ['--record', str(Path(tmp) / 'overhead.mcap')]
     t0 = time.perf_counter()
     out = subprocess.run(['timeout', '-k', '5', '300'] + cmd, env=env, capture_output=True,
-                         text=True, check=True)
-    return time.perf_counter() - t0, float(json.loads(out.stdout)['wall_s'])
+                         text=True)
+    wall = time.perf_counter() - t0
+    if out.returncode != 0:
+        tail = out.stderr.strip().splitlines()[-3:]
+        sys.stderr.write(f'launch{" --record" if record else ""} failed (exit '
+                         f'{out.returncode}): {" | ".join(tail)}\n')
+        return None
+    return wall, float(json.loads(out.stdout)['wall_s'])
 
 
 def bench_record_overhead(tmp, pairs=3):
     """Lockstep case study with and without recording, alternating pairs; median ratios."""
-    plain, rec = [], []
+    plain, rec, failed = [], [], 0
     for _ in range(pairs):
-        plain.append(_launch_wall(False, tmp))
-        rec.append(_launch_wall(True, tmp))
+        a, b = _launch_wall(False, tmp), _launch_wall(True, tmp)
+        if a is None or b is None:           # a failed launch drops its pair
+            failed += 1
+            continue
+        plain.append(a)
+        rec.append(b)
+    if not plain:
+        raise RuntimeError('every launch pair failed')
     p, r = np.array(plain), np.array(rec)
-    return {'pairs': pairs,
+    return {'pairs': len(plain), 'failed_pairs': failed,
             'launch_plain_s': p[:, 0].tolist(), 'launch_record_s': r[:, 0].tolist(),
             'run_plain_s': p[:, 1].tolist(), 'run_record_s': r[:, 1].tolist(),
             'launch_ratio': float(np.median(r[:, 0] / p[:, 0])),
