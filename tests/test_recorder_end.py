@@ -116,6 +116,9 @@ def test_the_recorder_is_planned_only_with_record_or_rrd(tmp_path):
     assert rec.settings['rerun'] == str(Path('run.rrd').resolve())
     assert 'sinks' not in nodes[2].settings
     assert nodes[0].settings['wait_for_recorders'] == 1
+    # /vbi/steps: the monitor's reader and the recorder's, so the monitor misses no block
+    assert nodes[0].settings['wait_for_subscribers'] == 2
+    assert plan_nodes(cfg, _args(), tmp_path)[0].settings['wait_for_subscribers'] == 1
     only_rrd = plan_nodes(cfg, _args(rrd='run.rrd'), tmp_path)[-1]
     assert only_rrd.settings['mcap'] == '' and only_rrd.settings['rerun'].endswith('run.rrd')
 

@@ -282,6 +282,10 @@ def plan_nodes(cfg: VbiConfig, args: argparse.Namespace, run_dir: Path) -> List[
                    'traffic_topic': args.traffic_topic or '',
                    'pace_rate': float(args.rate) if args.mode == 'realtime' else 0.0}
     bridge.settings['wait_for_recorders'] = recorders
+    # the MCAP recorder reads /vbi/steps too: the bridge waits for the monitor's reader and
+    # the recorder's, else it could start with the recorder's alone and the monitor would
+    # miss the first blocks
+    bridge.settings['wait_for_subscribers'] = 1 + recorders
     # the MCAP recorder subscribes to every topic raw; the rerun output reads the per-step
     # topics decoded, from subscriptions of its own
     forwarders = 1 if getattr(args, 'rrd', None) else 0
