@@ -7,7 +7,10 @@ The ``traffic`` subcommand: run a weigh-in-motion feed through the twin in-proce
 the configuration (:class:`vbi_twin.core.stream.TrafficStream`) and reports every crossing's
 1+IM with the vehicles involved and a flag above the limit.  With ``--out DIR`` the crossings
 are appended to ``DIR/crossings.csv`` as they complete and the counters are written to
-``DIR/traffic_stats.json``.
+``DIR/traffic_stats.json``.  A run whose state becomes non-finite or whose response is no
+longer physical (:class:`vbi_twin.core.guard.ResponseGuard`) stops with exit code 1 after
+reporting and writing every crossing up to there and the counters, with the reason in
+``stopped``.  Undamped structures get a warning (``warnings``).
 """
 
 from __future__ import annotations
@@ -21,7 +24,7 @@ import time
 from typing import Any, Dict, List
 
 from vbi_twin.commands.common import add_config_args, config_from_args, print_json
-from vbi_twin.core.errors import ConfigError
+from vbi_twin.core.errors import ConfigError, DivergenceError
 from vbi_twin.core.stream import CROSSING_COLUMNS, LIMIT, TrafficStream
 from vbi_twin.core.traffic import KMH_MS, vehicles_from_records
 from vbi_twin.io.traffic import CrossingCsv, detect_format, FeedStats, read_feed, TMG_HEADWAY
@@ -82,6 +85,7 @@ def cmd_traffic(args: argparse.Namespace) -> int:
     csv_out = CrossingCsv(Path(args.out) / 'crossings.csv', CROSSING_COLUMNS) if args.out \
         else None
     rows = []
+    stopped = None
     t0 = time.perf_counter()
     try:
         for res in stream:
@@ -96,6 +100,8 @@ def cmd_traffic(args: argparse.Namespace) -> int:
                     f'1+IM {res.impact_factor:.4f} (moment {res.impact_factor_moment:.4f})  '
                     f'w_min {res.deck_midspan_min_m * 1e3:8.3f} mm  '
                     f'{len(res.vehicles)} vehicle(s): {" ".join(res.vehicles)}{flag}\n')
+    except DivergenceError as exc:
+        stopped = str(exc)
     finally:
         if csv_out is not None:
             csv_out.close()
@@ -106,12 +112,17 @@ def cmd_traffic(args: argparse.Namespace) -> int:
         'crossings': len(rows), 'flagged': stream.stats.flagged, 'limit': args.flag_above,
         'simulated_s': stream.bridge.t, 'wall_s': wall,
         'crossings_csv': str(Path(args.out) / 'crossings.csv') if args.out else None,
+        'stopped': stopped, 'warnings': list(stream.warnings),
     }
     if args.out:
         (Path(args.out) / 'traffic_stats.json').write_text(json.dumps(summary, indent=2) + '\n')
+    code = 0
+    if stopped is not None:
+        sys.stderr.write(f'error: the run stopped after {len(rows)} crossings: {stopped}\n')
+        code = 1
     if args.json:
         print_json({**summary, 'results': rows})
-        return 0
+        return code
     fs = feed_stats.as_dict()
     reasons = ', '.join(f'{k} {v}' for k, v in fs['rejected_by_reason'].items() if v)
     sys.stdout.write(
@@ -120,6 +131,10 @@ def cmd_traffic(args: argparse.Namespace) -> int:
         f'{len(rows)} crossings of {stream.stats.admitted} vehicles, {stream.stats.flagged} '
         f'flagged above 1+IM = {args.flag_above:g}; {stream.bridge.t:.1f} s simulated in '
         f'{wall:.1f} s\n')
+    for warning in stream.warnings:
+        sys.stdout.write(f'warning: {warning}\n')
+    if stopped is not None:
+        sys.stdout.write(f'stopped: {stopped}\n')
     if args.out:
         sys.stdout.write(f'crossings appended to {Path(args.out) / "crossings.csv"}\n')
-    return 0
+    return code

@@ -23,3 +23,23 @@ class ConfigError(VbiError, ValueError):
 
 class DivergenceError(VbiError, RuntimeError):
     """The time integration produced a non-finite state."""
+
+
+class UnphysicalResponseError(DivergenceError):
+    """
+    The response left the range a bridge can have, so the run stopped.
+
+    Attributes
+    ----------
+    t : float
+        Time (s) of the first step beyond the bound.
+    value, bound : float
+        The offending response and the bound it exceeded (same unit, e.g. m).
+
+    """
+
+    def __init__(self, message: str, t: float, value: float, bound: float) -> None:
+        self.t = t
+        self.value = value
+        self.bound = bound
+        super().__init__(message)

@@ -59,7 +59,8 @@ import numpy as np
 
 from vbi_twin.core import kernels
 from vbi_twin.core.config import VbiConfig, VehicleConfig
-from vbi_twin.core.errors import ConfigError, DivergenceError
+from vbi_twin.core.errors import ConfigError, DivergenceError, UnphysicalResponseError
+from vbi_twin.core.guard import RESPONSE_RATIO, ResponseGuard, zero_damping_warning
 from vbi_twin.core.impact import influence_vectors
 from vbi_twin.core.model import build_model, Model, STEPS_PER_PERIOD
 from vbi_twin.core.profiles import ProfileArrays
@@ -713,18 +714,34 @@ class TrafficStream:
         Stop at this time (s); open crossings are then yielded with ``complete=False``.
     model : Model, optional
         A model built from ``cfg`` (its structural part and profile are used).
+    response_ratio : float
+        The run stops when the deck midspan deflection exceeds this multiple of the largest
+        quasi-static one seen (:class:`~vbi_twin.core.guard.ResponseGuard`).
+
+    Attributes
+    ----------
+    warnings : list of str
+        Warnings about the configuration (also logged), e.g. undamped structures.
 
     Raises
     ------
     ConfigError
         For an unknown engine, the step engine with iterated coupling, or block coupling.
 
+    Notes
+    -----
+    :meth:`run` raises :class:`~vbi_twin.core.errors.DivergenceError` when the state becomes
+    non-finite and :class:`~vbi_twin.core.errors.UnphysicalResponseError` when the response
+    bound is exceeded, in both cases after yielding every crossing completed so far and the
+    open ones with ``complete=False``.
+
     """
 
     def __init__(self, cfg: VbiConfig, vehicles: Iterable[VehicleConfig], *,
                  engine: str = 'compiled', limit: float = LIMIT,
                  max_segment_steps: int = 2000, t_end: Optional[float] = None,
-                 model: Optional[Model] = None) -> None:
+                 model: Optional[Model] = None,
+                 response_ratio: float = RESPONSE_RATIO) -> None:
         if engine not in ('compiled', 'step'):
             raise ConfigError('engine', engine, "'compiled' or 'step'")
         if engine == 'step' and cfg.solver.coupling != 'staggered':
@@ -737,6 +754,9 @@ class TrafficStream:
             raise ConfigError('max_segment_steps', max_segment_steps, 'an integer >= 1')
         if not (isinstance(limit, (int, float)) and math.isfinite(limit) and limit > 0):
             raise ConfigError('limit', limit, 'a number > 0')
+        if not (isinstance(response_ratio, (int, float)) and math.isfinite(response_ratio)
+                and response_ratio > 1):
+            raise ConfigError('response_ratio', response_ratio, 'a number > 1')
         self.cfg = cfg
         self.model = model or build_model(cfg)
         self.engine = engine
@@ -752,6 +772,12 @@ class TrafficStream:
         self.schedule = VehicleSchedule(vehicles, self.fleet, self.dt, sm.span('deck'))
         self.tracker = CrossingTracker(self.dt, cfg.solver.free_vibration, limit)
         self.static = QuasiStatic(self.model)
+        self.guard = ResponseGuard(response_ratio)
+        self.warnings: List[str] = []
+        warning = zero_damping_warning(cfg.solver)
+        if warning is not None:
+            _LOG.warning('%s', warning)
+            self.warnings.append(warning)
         self._operators = self._recorders()
         self._counts = StreamStats()
         self.iterations = 0
@@ -844,6 +870,7 @@ class TrafficStream:
         self.tracker.update(k0, w, ws, m, ms, fmin, fmax)
         self._counts.steps += n
         self._counts.segments += 1
+        self.guard.check(k0, self.dt, w, ws)
 
     def _at_rest(self) -> bool:
         b = self.bridge
@@ -882,7 +909,16 @@ class TrafficStream:
             if not sched.present and not tracker.open and self._at_rest():
                 self.bridge.step_index = target  # nothing moves until the next arrival
             else:
-                self._process(k, *advance(target - k))
+                try:
+                    out = advance(target - k)
+                except DivergenceError:  # non-finite: the segment is lost
+                    yield from tracker.close(k) + tracker.flush()
+                    raise
+                try:
+                    self._process(k, *out)
+                except UnphysicalResponseError:  # the segment is accounted
+                    yield from tracker.close(target) + tracker.flush()
+                    raise
             c.wall_s += time.perf_counter() - t0
 
 
