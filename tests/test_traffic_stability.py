@@ -26,9 +26,10 @@ from vbi_twin.core.stepper import BridgeStepper, FleetStepper
 from vbi_twin.core.stream import TrafficStream
 from vbi_twin.core.structures import band_to_dense
 from vbi_twin.core.traffic import record_to_vehicle, TrafficRecord
-from vbi_twin.core.vehicles import build_fleet
+from vbi_twin.core.vehicles import build_fleet, Fleet
 from vbi_twin.io.config import load_config
 
+YANG = Path(__file__).resolve().parents[1] / 'config' / 'yang2004.yaml'
 HEADWAY = 4.0
 SPEED_KMH = 90.0
 CLASS9_LOADS_KN = (40.0, 60.0, 60.0, 55.0, 55.0)
@@ -81,10 +82,13 @@ class PeriodDriver:
         return self.audit.energy(self.bridge.u, self.bridge.v)
 
     def crossing(self, direction):
-        """Run one headway with a truck in ``direction``; return ``(E0, E1, work)`` (J)."""
+        """Run one headway with a truck in ``direction``; return ``(E0, E1)`` (J)."""
         b = self.bridge
-        fs = FleetStepper(self.fleets[direction], self.sm.nm, self.pa)
         k0 = b.step_index
+        fl = self.fleets[direction]
+        kin = fl.kin.copy()
+        kin[:, 3] += k0 * b.dt  # the truck starts now
+        fs = FleetStepper(Fleet(fl.veh, kin, fl.vehicle, fl.names), self.sm.nm, self.pa)
         e0 = self.energy()
         self.audit.reset()
         load0 = self.audit.load_vector(np.zeros(0), np.zeros(0))
@@ -92,13 +96,13 @@ class PeriodDriver:
         for k in range(k0, k0 + self.n_steps):
             x, xd = fs.kinematics((k + 1) * b.dt)
             f = fs.step(b.surface(x, xd, xprev))
-            u0, v0 = b.u.copy(), b.v.copy()
+            state0 = (b.u.copy(), b.v.copy(), b.a.copy())
             b.step(x, f)
             load1 = self.audit.load_vector(x, f)
-            self.audit.step(u0, v0, load0, b.u, b.v, load1)
+            self.audit.step(state0, load0, (b.u, b.v, b.a), load1)
             load0 = load1
             xprev = x
-        return e0, self.energy(), self.audit.work
+        return e0, self.energy()
 
 
 def _unresolved_deck_state(model, f_min, seed=0):
@@ -138,6 +142,7 @@ def test_periodic_feed_does_not_amplify_a_disturbance(coupling):
     for i in range(n):
         drv.crossing(1 if i % 2 == 0 else -1)
     growth = (drv.energy() / e_start) ** (0.5 / n)
+    print(f"amplitude ratio per crossing {growth:.5f}")
     assert growth < 1.0, f'amplitude growth {growth:.5f} per crossing'
 
 
@@ -145,18 +150,24 @@ def test_energy_audit_closes_per_crossing():
     """
     Per crossing, the change of structural energy equals the work of the axle forces.
 
-    The identity of the average-acceleration method (module docstring of
-    :mod:`vbi_twin.core.energy`) holds to round-off, so the residual is compared with the
-    energy throughput of the crossing (the largest of the work and the energies) times a
-    bound of 1e-9: 4,000 steps of about 1e-16 relative round-off each, with a wide margin.
+    The Newmark energy identity (module docstring of :mod:`vbi_twin.core.energy`) holds to
+    round-off, so the residual is compared with the energy throughput of the crossing (the
+    largest of the work and the energies) times 1e-9: 4,000 steps of about 1e-16 relative
+    round-off each, with a wide margin.  The integrator's own share is a loss (the
+    unresolved modes it damps, :mod:`vbi_twin.core.newmark`), and a small one: at most a
+    tenth of the energy the axles put in (about 5 % here).
     """
     cfg = load_config(None, [])
     drv = PeriodDriver(cfg)
     for i in range(3):
-        e0, e1, work = drv.crossing(1 if i % 2 == 0 else -1)
-        scale = max(abs(work), e0, e1)
-        assert scale > 0.0
-        assert abs((e1 - e0) - work) <= 1e-9 * scale, (i, e0, e1, work)
+        e0, e1 = drv.crossing(1 if i % 2 == 0 else -1)
+        au = drv.audit
+        scale = max(abs(au.work), e0, e1)
+        assert scale > 0.0 and au.dissipated == 0.0
+        assert abs((e1 - e0) - au.balance) <= 1e-9 * scale, (i, e0, e1, au.work)
+        print(f'crossing {i}: E {e0:.6g} -> {e1:.6g} J, work {au.work:.6g} J, '
+              f'integrator {au.algorithmic:.3g} J')
+        assert -0.1 * scale <= au.algorithmic <= 1e-9 * scale, (i, au.algorithmic, scale)
 
 
 def test_band_quadratic_equals_dense():
@@ -233,8 +244,7 @@ def test_cli_stops_with_exit_1_and_writes_stats(tmp_path, monkeypatch, capsys):
     monkeypatch.setattr(traffic_cmd, 'TrafficStream', Stream)
     out = tmp_path / 'out'
     out.mkdir()
-    code = cli.main(['traffic', str(feed), '--config', str(Path(__file__).parents[1] / 'config'
-                                                            / 'yang2004.yaml'),
+    code = cli.main(['traffic', str(feed), '--config', str(YANG),
                      '--set', 'solver.free_vibration=0.2', '--set', 'slab.length=3.0',
                      '--set', 'solver.damping_ratios=[0.02,0.02]', '--out', str(out)])
     text = capsys.readouterr()
@@ -255,8 +265,7 @@ def test_zero_damping_warning(caplog, tmp_path, capsys):
     assert TrafficStream(_small(damping_ratios=(0.0, 0.01)), []).warnings == []
     feed = tmp_path / 'feed.csv'
     feed.write_text('\n'.join(periodic_feed(1)) + '\n')
-    code = cli.main(['traffic', str(feed), '--config', str(Path(__file__).parents[1] / 'config'
-                                                            / 'yang2004.yaml'),
+    code = cli.main(['traffic', str(feed), '--config', str(YANG),
                      '--set', 'solver.free_vibration=0.2', '--out', str(tmp_path), '--json'])
     assert code == 0
     summary = json.loads(capsys.readouterr().out)

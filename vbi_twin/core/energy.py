@@ -2,17 +2,20 @@
 Energy audit of the structures: their energy and the work the axle forces do on them.
 
 The structural energy is ``E = 1/2 v'Mv + 1/2 u'Ku`` (J) over the free DOFs of the corridor.
-For the average-acceleration Newmark method (``beta = 1/4``, ``gamma = 1/2``) the energy of
-``M a + C v + K u = F`` changes over a step exactly by
+For the Newmark method (:mod:`vbi_twin.core.newmark`) applied to ``M a + C v + K u = F`` the
+energy changes over a step ``n -> n + 1`` exactly by
 
-    ``E1 - E0 = (u1 - u0)' (F0 + F1) / 2 - (u1 - u0)' C (v0 + v1) / 2``,
+    ``E1 - E0 = du' Fm - du' C vm + dt (gamma - 1/2) vm' M da - dt^2 (beta - gamma/2) da' M am``
 
-the work of the load vector (trapezoidal in time) minus the damping dissipation, because the
-method enforces ``u1 - u0 = dt (v0 + v1) / 2``, ``v1 - v0 = dt (a0 + a1) / 2`` and the
-equation of motion at both ends.  Summed over the steps of a crossing, the change of ``E``
-must therefore equal the work of the contact forces to round-off; anything else (a jump of
-the state when vehicles enter or leave the model, a load that is not the scattered contact
-forces) shows up as a residual.  :class:`EnergyAudit` accumulates both sides step by step.
+with ``du = u1 - u0``, ``da = a1 - a0`` and the means ``Fm``, ``vm``, ``am`` of the two ends
+(it follows from the Newmark updates ``dv = dt (am + (gamma - 1/2) da)``,
+``du = dt vm + dt^2 (beta - gamma/2) da`` and the equation of motion at both ends).  The
+first term is the work of the load vector, the second the damping dissipation, the last two
+the algorithmic exchange, zero for the average-acceleration rule (``gamma = 1/2``,
+``beta = 1/4``) and a loss, on average, in the unresolved modes for ``gamma > 1/2``.
+Summed over the steps of a crossing the identity must hold to round-off; anything else (a
+jump of the state when vehicles enter or leave the model, a load that is not the scattered
+contact forces) shows up as a residual.  :class:`EnergyAudit` accumulates the terms.
 """
 
 from __future__ import annotations
@@ -64,18 +67,23 @@ class EnergyAudit:
         Work (J) of the contact forces on the structures since :meth:`reset`.
     dissipated : float
         Energy (J) taken out by the structural damping since :meth:`reset`.
+    algorithmic : float
+        Energy (J) added by the time integrator itself since :meth:`reset` (negative: lost).
 
     """
 
     def __init__(self, structure: StructuralModel, patch: float = 0.0) -> None:
         self.sm = structure
         self.patch = float(patch)
-        n = structure.asm.n_free
-        self._load = np.zeros(n)
+        nm = structure.nm
+        self.dt = float(nm[6])
+        self.gamma = float(nm[7])
+        self.beta = 1.0 / (float(nm[0]) * self.dt * self.dt)
         self._b = (np.zeros(kernels.MAXW, dtype=np.int64), np.zeros(kernels.MAXW),
                    np.zeros(4), np.zeros(4))
         self.work = 0.0
         self.dissipated = 0.0
+        self.algorithmic = 0.0
 
     def energy(self, u: np.ndarray, v: np.ndarray) -> float:
         """Structural energy ``1/2 v'Mv + 1/2 u'Ku`` (J) of the state ``(u, v)``."""
@@ -95,21 +103,34 @@ class EnergyAudit:
         return load
 
     def reset(self) -> None:
-        """Start a new account (work and dissipation zero)."""
+        """Start a new account (every term zero)."""
         self.work = 0.0
         self.dissipated = 0.0
+        self.algorithmic = 0.0
 
-    def step(self, u0: np.ndarray, v0: np.ndarray, load0: np.ndarray, u1: np.ndarray,
-             v1: np.ndarray, load1: np.ndarray) -> float:
-        """
-        Account one step from ``(u0, v0)`` under ``load0`` to ``(u1, v1)`` under ``load1``.
+    @property
+    def balance(self) -> float:
+        """Energy change (J) the terms account for: work - dissipated + algorithmic."""
+        return self.work - self.dissipated + self.algorithmic
 
-        Returns the work (J) of the loads over the step; :attr:`work` and
-        :attr:`dissipated` are updated.
+    def step(self, state0: tuple, load0: np.ndarray, state1: tuple,
+             load1: np.ndarray) -> float:
         """
+        Account one step from ``state0 = (u0, v0, a0)`` under ``load0`` to ``state1``.
+
+        Returns the work (J) of the loads over the step; the attributes are updated.
+        """
+        (u0, v0, a0), (u1, v1, a1) = state0, state1
         du = u1 - u0
         w = 0.5 * float(np.dot(du, load0 + load1))
         self.work += w
+        vm = 0.5 * (v0 + v1)
         if self.sm.c_band.any():
-            self.dissipated += 0.5 * band_bilinear(self.sm.c_band, du, v0 + v1)
+            self.dissipated += band_bilinear(self.sm.c_band, du, vm)
+        if self.gamma != 0.5 or self.beta != 0.25:
+            m = self.sm.asm.m_band
+            da = a1 - a0
+            self.algorithmic += (self.dt * (self.gamma - 0.5) * band_bilinear(m, vm, da)
+                                 - self.dt ** 2 * (self.beta - 0.5 * self.gamma)
+                                 * band_bilinear(m, da, 0.5 * (a0 + a1)))
         return w
