@@ -1,5 +1,5 @@
 """
-Long periodic traffic on the case study: does the response stay bounded?
+Long periodic traffic on the case study: the response stays bounded.
 
 The feed of issue 13: identical FHWA class-9 trucks (40, 60, 60, 55, 55 kN; spacings 5.2,
 1.3, 9.4, 1.2 m) every 4.00 s at 90 km/h, alternating lanes (directions), on the default

@@ -46,7 +46,7 @@ def periodic_feed(n, headway=HEADWAY, speed_kmh=SPEED_KMH):
 
 
 def class9(direction, gravity):
-    """The class-9 truck of the feed as a vehicle entering at t = 0."""
+    """Return the class-9 truck of the feed as a vehicle entering at t = 0."""
     rec = TrafficRecord(0.0, 1 if direction > 0 else 2, SPEED_KMH / 3.6, direction,
                         CLASS9_SPACINGS_M, tuple(1e3 * w for w in CLASS9_LOADS_KN), 9)
     return record_to_vehicle(rec, gravity=gravity)
@@ -78,7 +78,7 @@ class PeriodDriver:
             self.fleets[d] = fl
 
     def energy(self):
-        """Structural energy (J)."""
+        """Return the structural energy, J."""
         return self.audit.energy(self.bridge.u, self.bridge.v)
 
     def crossing(self, direction):
@@ -106,7 +106,7 @@ class PeriodDriver:
 
 
 def _unresolved_deck_state(model, f_min, seed=0):
-    """A deck state of unit energy in the modes above ``f_min`` Hz (the time step's blind band)."""
+    """Return a deck state of unit energy in the modes above ``f_min`` Hz (not resolved)."""
     sm = model.structure
     k = band_to_dense(sm.asm.k_band)
     m = band_to_dense(sm.asm.m_band)
