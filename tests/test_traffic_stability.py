@@ -25,9 +25,10 @@ from vbi_twin.core.model import build_model
 from vbi_twin.core.stepper import BridgeStepper, FleetStepper
 from vbi_twin.core.stream import TrafficStream
 from vbi_twin.core.structures import band_to_dense
-from vbi_twin.core.traffic import record_to_vehicle, TrafficRecord
+from vbi_twin.core.traffic import record_to_vehicle, TrafficRecord, vehicles_from_records
 from vbi_twin.core.vehicles import build_fleet, Fleet
 from vbi_twin.io.config import load_config
+from vbi_twin.io.traffic import read_csv
 
 YANG = Path(__file__).resolve().parents[1] / 'config' / 'yang2004.yaml'
 HEADWAY = 4.0
@@ -150,6 +151,9 @@ def test_energy_audit_closes_per_crossing():
     """
     Per crossing, the change of structural energy equals the work of the axle forces.
 
+    The driver runs the stream's sequence (each truck enters in static equilibrium, the
+    structural state runs on); at the end its state equals a :class:`TrafficStream`'s.
+
     The Newmark energy identity (module docstring of :mod:`vbi_twin.core.energy`) holds to
     round-off, so the residual is compared with the energy throughput of the crossing (the
     largest of the work and the energies) times 1e-9: 4,000 steps of about 1e-16 relative
@@ -168,6 +172,15 @@ def test_energy_audit_closes_per_crossing():
         print(f'crossing {i}: E {e0:.6g} -> {e1:.6g} J, work {au.work:.6g} J, '
               f'integrator {au.algorithmic:.3g} J')
         assert -0.1 * scale <= au.algorithmic <= 1e-9 * scale, (i, au.algorithmic, scale)
+    # the driver is the stream: same state after the three headways, entries and exits included
+    feed = read_csv(periodic_feed(3))
+    stream = TrafficStream(cfg, vehicles_from_records(feed, gravity=cfg.solver.gravity),
+                           t_end=3 * HEADWAY)
+    assert len(list(stream)) == 3
+    while stream.bridge.step_index < drv.bridge.step_index:  # free vibration to the same time
+        stream.bridge.step(np.zeros(0), np.zeros(0))
+    np.testing.assert_allclose(stream.bridge.u, drv.bridge.u, rtol=0,
+                               atol=1e-9 * np.max(np.abs(drv.bridge.u)))
 
 
 def test_band_quadratic_equals_dense():
