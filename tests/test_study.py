@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from vbi_twin import cli
+from vbi_twin.core import newmark
 from vbi_twin.core import parametric as study
 from vbi_twin.core.parametric import run as study_run
 from vbi_twin.core.config import VbiConfig, with_overrides
@@ -89,8 +90,8 @@ def test_plan_has_one_case_per_combination_and_chunks_share_structures():
     assert len(chunks) < len(plan.cases)
 
 
-def test_unloaded_springs_ring_at_the_discrete_newmark_frequency():
-    """The 'dropped' start: a body released off equilibrium on rigid road, closed form."""
+def test_unloaded_springs_ring_as_the_newmark_recurrence_of_the_body():
+    """The 'dropped' start: a body released off equilibrium on rigid road, one-DOF Newmark."""
     cfg = with_overrides(yang_config('sprung_mass', free_vibration=0.1),
                          {'vehicles.0.start_gap': 5.0})
     model = build_model(cfg)
@@ -98,15 +99,20 @@ def test_unloaded_springs_ring_at_the_discrete_newmark_frequency():
     w = model.fleet.static_loads[0]
     d = mv * cfg.solver.gravity / kv                  # springs unloaded: body 'd' above
     res = simulate(cfg, model, body_offset=np.array([d]))
-    dt = cfg.solver.dt
-    omega = math.sqrt(kv / mv)
-    big_omega = 2.0 * math.atan(omega * dt / 2.0) / dt   # trapezoidal rule, amplitude kept
-    k = np.arange(int(0.4 / dt))                          # still on rigid road (5 m at 10 m/s)
-    expected = w - mv * omega ** 2 * d * np.cos(k * big_omega * dt)
-    np.testing.assert_allclose(res.contact_force[k, 0][1:], expected[1:], rtol=0,
-                               atol=1e-9 * w)
-    assert res.contact_force[0, 0] == w                   # row 0 is the static load
-    np.testing.assert_allclose(res.deck_mid[k], 0.0, atol=0.0)
+    dt, beta, gamma = cfg.solver.dt, newmark.BETA, newmark.GAMMA
+    n = int(0.4 / dt)                                 # still on rigid road (5 m at 10 m/s)
+    z, v, a = d, 0.0, -kv * d / mv                    # released at rest, consistent a
+    expected = [w]
+    for _ in range(n - 1):                            # M z'' + k z = 0, written out here
+        z1 = (mv * (z / (beta * dt ** 2) + v / (beta * dt) + (0.5 / beta - 1.0) * a)
+              / (kv + mv / (beta * dt ** 2)))
+        a1 = (z1 - z) / (beta * dt ** 2) - v / (beta * dt) - (0.5 / beta - 1.0) * a
+        v = v + dt * ((1.0 - gamma) * a + gamma * a1)
+        z, a = z1, a1
+        expected.append(w + mv * a)
+    np.testing.assert_allclose(res.contact_force[:n, 0], expected, rtol=0, atol=1e-9 * w)
+    assert expected[150] > 1.9 * w                    # it rings: half a period on, about 2 W
+    np.testing.assert_allclose(res.deck_mid[:n], 0.0, atol=0.0)
 
 
 def test_start_on_slab_puts_the_rear_axle_at_the_slab_end():

@@ -277,6 +277,7 @@ class _FakeStream:
         self.vehicles, self.n, self.capsys = vehicles, n, capsys
         self.stats = StreamStats()
         self.bridge = SimpleNamespace(t=1.0)
+        self.warnings = []
         self.kept, self.printed, self.chunks, self.refs = [], [], [], []
         _FakeStream.made.append(self)
 
