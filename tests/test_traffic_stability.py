@@ -123,6 +123,24 @@ def _unresolved_deck_state(model, f_min, seed=0):
     return u, v, np.linalg.solve(m, -k @ u)
 
 
+def _growth_per_crossing(overrides, n=12):
+    """Amplitude ratio per crossing of a disturbance of the unresolved deck modes."""
+    cfg = load_config(None, overrides)
+    drv = PeriodDriver(cfg, homogeneous=True)
+    u, v, a = _unresolved_deck_state(drv.model, 50.0)
+    drv.bridge.u[:], drv.bridge.v[:], drv.bridge.a[:] = u, v, a
+    e_start = drv.energy()
+    for i in range(n):
+        drv.crossing(1 if i % 2 == 0 else -1)
+    return (drv.energy() / e_start) ** (0.5 / n)
+
+
+def test_the_average_acceleration_rule_lets_the_periodic_feed_grow():
+    """``solver.newmark_gamma = 0.5`` is the energy-conserving rule: the disturbance grows."""
+    growth = _growth_per_crossing(['solver.coupling=staggered', 'solver.newmark_gamma=0.5'])
+    assert growth > 1.01, f'amplitude growth {growth:.5f} per crossing'
+
+
 @pytest.mark.parametrize('coupling', ['staggered'])
 def test_periodic_feed_does_not_amplify_a_disturbance(coupling):
     """

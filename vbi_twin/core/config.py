@@ -15,6 +15,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field, fields, replace
 from typing import Any, Optional, Tuple
 
+from vbi_twin.core import newmark
 from vbi_twin.core.errors import ConfigError
 from vbi_twin.core.parameters import check
 
@@ -328,11 +329,11 @@ class SolverConfig:
     Attributes
     ----------
     dt : float
-        Time step (s); at most 1 ms (design brief), checked against the modes at build time.
+        Time step (s); at most 1 ms, checked against the modes at build time.
     free_vibration : float
         Time (s) simulated after the last axle leaves the deck.
     coupling : str
-        ``'staggered'``: one exchange per step (the scheme the ROS graph runs);
+        ``'staggered'``: one exchange per step (the block coupling with one step per block);
         ``'iterated'``: exchanges repeated to convergence (fully coupled);
         ``'block'``: one exchange per ``block_steps`` steps (the structure predicts the block
         with the contact forces held, the vehicles step it, the structure retakes it with
@@ -352,6 +353,12 @@ class SolverConfig:
         Tyre contact length (m) of the moving-average surface filter; 0 is point contact.
     gravity : float
         Gravitational acceleration (m/s^2).
+    newmark_gamma : float
+        Newmark ``gamma`` (``beta = (gamma + 1/2)^2 / 4``).  The default 0.505 damps the modes
+        far above what the time step resolves (they would otherwise keep, over thousands of
+        crossings, the little energy the moving wheels give them at each one) and adds about
+        ``(gamma - 1/2) omega dt / 2`` of algorithmic damping to a resolved mode; 0.5 is the
+        average-acceleration rule, which keeps the energy of every mode.
 
     """
 
@@ -365,6 +372,7 @@ class SolverConfig:
     damping_modes: Tuple[int, int] = (1, 2)
     patch_length: float = 0.0
     gravity: float = 9.81
+    newmark_gamma: float = newmark.GAMMA
     duration: Optional[float] = None
     max_steps: int = 20_000_000
 
@@ -384,6 +392,7 @@ class SolverConfig:
         object.__setattr__(self, 'damping_modes', tuple(self.damping_modes))
         check('solver.patch_length', self.patch_length)
         check('solver.gravity', self.gravity)
+        check('solver.newmark_gamma', self.newmark_gamma)
         check('solver.duration', self.duration)
         check('solver.max_steps', self.max_steps)
 

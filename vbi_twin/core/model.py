@@ -148,7 +148,8 @@ def structural_model(deck: DeckConfig, slab: SlabConfig, soil: SoilConfig,
                                                 zi, zj)
         rayleigh[s.name] = (alpha, beta)
         c_band[:, lo:hi] = alpha * asm.m_band[:, lo:hi] + beta * asm.k_band[:, lo:hi]
-    nm = newmark.constants(solver.dt)
+    gamma = solver.newmark_gamma
+    nm = newmark.constants(solver.dt, (gamma + 0.5) ** 2 / 4.0, gamma)
     k_eff = asm.k_band + nm[0] * asm.m_band + nm[1] * c_band
     fac = _cholesky(k_eff, 'K + a0 M + a1 C (effective stiffness)')
     kfac = _cholesky(asm.k_band, 'K (stiffness)')

@@ -235,6 +235,9 @@ PARAMETERS: Tuple[Param, ...] = (
        description='bending modes that set the Rayleigh coefficients'),
     _p('solver.patch_length', 'm', lo=0.0, hi=2.0, note='<= shortest element',
        description='tyre contact length of the surface filter'),
+    _p('solver.newmark_gamma', '-', lo=0.5, hi=0.6,
+       note='beta = (gamma + 1/2)^2 / 4; 0.5: average acceleration',
+       description='Newmark gamma of the time integration'),
     # Earth 9.78-9.83; the margin covers any planet with a rigid surface
     _p('solver.gravity', 'm/s^2', lo=1.0, hi=30.0, description='gravitational acceleration'),
     _p('solver.duration', 's', lo=0.0, hi=1e6, lo_open=True, optional=True,
