@@ -13,6 +13,7 @@ import numpy as np
 from vbi_twin.commands.common import add_config_args, config_from_args, config_json, print_json
 from vbi_twin.core import kernels
 from vbi_twin.core.config import VbiConfig
+from vbi_twin.core.jit import compile_misses
 from vbi_twin.core.model import build_model, Model
 from vbi_twin.core.simulate import require_result, simulate
 from vbi_twin.io.config import dump_yaml
@@ -67,17 +68,6 @@ def cmd_config(args: argparse.Namespace) -> int:
     return 0
 
 
-def _compile_misses() -> int:
-    """Kernel signatures numba had to compile (not found in its cache) in this process."""
-    total = 0
-    for obj in vars(kernels).values():
-        stats = getattr(obj, 'stats', None)
-        misses = getattr(stats, 'cache_misses', None)
-        if misses is not None:
-            total += sum(misses.values())
-    return total
-
-
 def warm_up(cfg: VbiConfig, model: Optional[Model] = None) -> Optional[float]:
     """
     Run the compiled kernels of ``cfg``'s coupling on a two-step run of its model.
@@ -92,11 +82,11 @@ def warm_up(cfg: VbiConfig, model: Optional[Model] = None) -> Optional[float]:
 
     """
     short = dataclasses.replace(model or build_model(cfg), n_steps=2)
-    before = _compile_misses()
+    before = compile_misses(kernels)
     t0 = time.perf_counter()
     simulate(cfg, short)
     wall = time.perf_counter() - t0
-    return wall if _compile_misses() > before else None
+    return wall if compile_misses(kernels) > before else None
 
 
 def _compile_note(seconds: Optional[float]) -> str:

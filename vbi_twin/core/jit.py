@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import logging
 import os
+from types import ModuleType
 from typing import Callable
 
 _LOG = logging.getLogger(__name__)
@@ -29,3 +30,18 @@ def kernel(fn: Callable) -> Callable:
     if not ENABLED:
         return fn
     return numba.njit(cache=True, nogil=True)(fn)
+
+
+def compile_misses(module: ModuleType) -> int:
+    """
+    Kernel signatures of ``module`` that numba compiled in this process (not from its cache).
+
+    0 when numba is off.  Compare the count before and after a first call to tell whether the
+    call compiled kernels (seconds) or loaded them from the on-disk cache (milliseconds).
+    """
+    total = 0
+    for obj in vars(module).values():
+        misses = getattr(getattr(obj, 'stats', None), 'cache_misses', None)
+        if misses is not None:
+            total += sum(misses.values())
+    return total
