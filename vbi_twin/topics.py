@@ -39,7 +39,9 @@ IMPACT_CROSSING = '/vbi/impact_factor/crossing'
 CROSSINGS = '/vbi/crossings'
 #: Vehicles of a traffic stream as they take a slot, from the truck nodes (std_msgs/String JSON).
 TRAFFIC_VEHICLES = '/vbi/traffic/vehicles'
-#: Static axle loads of a traffic stream's slots from the truck nodes, for the monitor.
+#: Static axle loads of a traffic stream's slots from the truck nodes, for the monitor
+#: (JointState as on ``/vbi/axles/next``, effort: load N): the announcements at the steps where
+#: a load changes, and at least every :data:`LOADS_EVERY` steps (no change up to the stamp).
 TRAFFIC_LOADS = '/vbi/traffic/loads'
 #: The loads are announced where they change and at least every this many steps.
 LOADS_EVERY = 100
@@ -131,8 +133,9 @@ class QosSpec:
 #: (flow control), which keeps a lockstep run complete and deterministic.
 STEP_QOS = QosSpec('keep_all', 1)
 #: The bridge's answer to the trucks (``/vbi/surface``, ``/vbi/surface/block``): reliable,
-#: volatile, keep last 1000, so that a killed truck node (whose reader stays matched until its
-#: lease expires) cannot hold the bridge back.
+#: volatile, keep last 1000.  The protocol never has more than two samples in flight per truck,
+#: so nothing is overwritten while a reader lives; a killed truck node (whose reader stays
+#: matched until its lease expires) cannot hold the bridge back.
 EXCHANGE_QOS = QosSpec('keep_last', 1000)
 #: Decimated topics (shapes, vehicle states, running 1+IM): reliable, volatile, keep last 10.
 SLOW_QOS = QosSpec('keep_last', 10)
@@ -144,3 +147,43 @@ ALIVE_QOS = QosSpec('keep_last', 100, 'best_effort')
 #: /clock: like the other per-step topics (a recording holds every step); ROS 2 time sources
 #: subscribe best effort, which matches a reliable offer and never holds the bridge back.
 CLOCK_QOS = STEP_QOS
+
+#: The QoS each fixed topic is offered with by the nodes that publish it.
+OFFERED_QOS: Dict[str, QosSpec] = {
+    AXLES: STEP_QOS,
+    AXLES_NEXT: STEP_QOS,
+    SURFACE: EXCHANGE_QOS,
+    SURFACE_SLOPE: SLOW_QOS,
+    AXLES_BLOCK: STEP_QOS,
+    SURFACE_BLOCK: EXCHANGE_QOS,
+    MIDSPAN: STEP_QOS,
+    STEPS: STEP_QOS,
+    IMPACT: SLOW_QOS,
+    IMPACT_CROSSING: SLOW_QOS,
+    CROSSINGS: SLOW_QOS,
+    TRAFFIC_VEHICLES: STEP_QOS,
+    TRAFFIC_LOADS: STEP_QOS,
+    CLOCK: CLOCK_QOS,
+    DIAGNOSTICS: DIAG_QOS,
+}
+#: QoS of the shape and vehicle-state topics (decimated).
+SHAPE_QOS = SLOW_QOS
+TRUCK_STATE_QOS = SLOW_QOS
+
+
+# --- status ids --------------------------------------------------------------------------------
+#: ``hardware_id`` of the statuses each node publishes on /diagnostics.
+BRIDGE_ID = 'vbi_twin/bridge'
+TRUCK_ID = 'vbi_twin/truck'
+MONITOR_ID = 'vbi_twin/monitor'
+
+
+# --- rejection reasons (counters on /diagnostics) ----------------------------------------------
+NON_FINITE = 'non_finite'
+NEGATIVE_LOAD = 'negative_load'
+UNKNOWN_TRUCK = 'unknown_truck'
+OUT_OF_ORDER = 'out_of_order'
+MALFORMED = 'malformed'
+DROPPED_TRUCK = 'dropped_truck'
+REJECT_REASONS = (NON_FINITE, NEGATIVE_LOAD, UNKNOWN_TRUCK, OUT_OF_ORDER, MALFORMED,
+                  DROPPED_TRUCK)

@@ -51,27 +51,28 @@ import numpy as np
 from vbi_twin.io.mcap_rosbag2 import Recording, Rosbag2McapWriter, ScanReport, cdr_encoder
 from vbi_twin.io.outputs import check_output
 from vbi_twin.io.rerun_sink import CorridorLayout, RerunSink, auto_exaggeration
+from vbi_twin import topics as T
 
 _LOG = logging.getLogger(__name__)
 
 #: ``(topic pattern, role, argument)``; first match wins.  ``{name}`` captures one name part and
 #: becomes the argument when the argument is None.
 TOPIC_ROLES: List[Tuple[str, str, Optional[str]]] = [
-    ('/clock', 'clock', None),
-    ('/vbi/axles', 'axles', None),
-    ('/vbi/surface', 'surface', None),
-    ('/vbi/{name}/shape', 'shape', None),
-    ('/vbi/midspan', 'midspan', None),
+    (T.CLOCK, 'clock', None),
+    (T.AXLES, 'axles', None),
+    (T.SURFACE, 'surface', None),
+    (T.shape_topic('{name}'), 'shape', None),
+    (T.MIDSPAN, 'midspan', None),
     ('/vbi/{name}/midspan', 'midspan', None),
-    ('/vbi/impact_factor', 'impact_running', None),
+    (T.IMPACT, 'impact_running', None),
     ('/vbi/impact_factor/running', 'impact_running', None),
-    ('/vbi/impact_factor/crossing', 'impact_crossing', None),
+    (T.IMPACT_CROSSING, 'impact_crossing', None),
     ('/vbi/crossing/impact_factor', 'impact_crossing', None),
-    ('/diagnostics', 'diagnostics', None),
+    (T.DIAGNOSTICS, 'diagnostics', None),
     # twin topics that are not drawn (skipped without a warning)
-    ('/vbi/axles/next', 'ignore', None),
-    ('/vbi/surface/slope', 'ignore', None),
-    ('/vbi/trucks/{name}/state', 'ignore', None),
+    (T.AXLES_NEXT, 'ignore', None),
+    (T.SURFACE_SLOPE, 'ignore', None),
+    (T.truck_state_topic('{name}'), 'ignore', None),
 ]
 
 
@@ -585,7 +586,7 @@ def mcap_to_rrd(mcap: Union[str, Path], rrd: Union[str, Path], *,
                             exag, bad.malformed, bad.first_malformed, str(rrd))
 
 
-def axle_history(recording: Recording, topic: str = '/vbi/axles') -> Dict[str, Any]:
+def axle_history(recording: Recording, topic: str = T.AXLES) -> Dict[str, Any]:
     """
     Return the recorded axle states as arrays (for a replay that re-simulates the bridge).
 
@@ -718,18 +719,9 @@ class RerunTopicSink:
 # --------------------------------------------------------------------------------------------
 
 #: Types of the suggested topics written by :func:`write_session_mcap`.
-SESSION_TOPICS = {
-    '/clock': 'rosgraph_msgs/msg/Clock',
-    '/vbi/axles': 'sensor_msgs/msg/JointState',
-    '/vbi/surface': 'sensor_msgs/msg/JointState',
-    '/vbi/midspan': 'sensor_msgs/msg/JointState',
-    '/vbi/deck/shape': 'geometry_msgs/msg/PolygonStamped',
-    '/vbi/slab1/shape': 'geometry_msgs/msg/PolygonStamped',
-    '/vbi/slab2/shape': 'geometry_msgs/msg/PolygonStamped',
-    '/vbi/impact_factor': 'std_msgs/msg/Float64',
-    '/vbi/impact_factor/crossing': 'std_msgs/msg/Float64',
-    '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
-}
+SESSION_TOPICS = {topic: T.topic_type(topic) for topic in (
+    T.CLOCK, T.AXLES, T.SURFACE, T.MIDSPAN, *(T.shape_topic(s) for s in T.STRUCTURES),
+    T.IMPACT, T.IMPACT_CROSSING, T.DIAGNOSTICS)}
 
 
 def _time(t: float) -> Dict[str, int]:
@@ -766,7 +758,7 @@ def write_session_mcap(path: Union[str, Path], result: Any, model: Any, *,
     run = running_impact_factor(result.deck_mid, result.deck_mid_static)
     wheel = np.asarray(result.wheel, dtype=float)
     counts = {topic: 0 for topic in SESSION_TOPICS}
-    frame = 'road'
+    frame = T.FRAME
     with Rosbag2McapWriter(path, **writer_kwargs) as w:
         for topic, typ in SESSION_TOPICS.items():
             w.add_topic(topic, typ)
@@ -786,32 +778,32 @@ def write_session_mcap(path: Union[str, Path], result: Any, model: Any, *,
                 ts = r * period + tk
                 stamp = _time(ts)
                 head = {'stamp': stamp, 'frame_id': frame}
-                put('/clock', {'clock': stamp}, ts)
-                put('/vbi/axles', {'header': head, 'name': names,
-                                   'position': result.x[k].tolist(), 'velocity': [],
-                                   'effort': result.contact_force[k].tolist()}, ts)
-                put('/vbi/surface', {'header': head, 'name': names,
-                                     'position': wheel[k].tolist(), 'velocity': [],
-                                     'effort': []}, ts)
-                put('/vbi/midspan', {'header': head,
-                                     'name': ['deck', 'deck_static', 'slab1', 'slab2'],
-                                     'position': [float(result.deck_mid[k]),
-                                                  float(result.deck_mid_static[k]),
-                                                  float(result.slab1_mid[k]),
-                                                  float(result.slab2_mid[k])],
-                                     'velocity': [], 'effort': []}, ts)
+                put(T.CLOCK, {'clock': stamp}, ts)
+                put(T.AXLES, {'header': head, 'name': names,
+                              'position': result.x[k].tolist(), 'velocity': [],
+                              'effort': result.contact_force[k].tolist()}, ts)
+                put(T.SURFACE, {'header': head, 'name': names,
+                                'position': wheel[k].tolist(), 'velocity': [],
+                                'effort': []}, ts)
+                put(T.MIDSPAN, {'header': head,
+                                'name': ['deck', 'deck_static', 'slab1', 'slab2'],
+                                'position': [float(result.deck_mid[k]),
+                                             float(result.deck_mid_static[k]),
+                                             float(result.slab1_mid[k]),
+                                             float(result.slab2_mid[k])],
+                                'velocity': [], 'effort': []}, ts)
                 if np.isfinite(run[k]):
-                    put('/vbi/impact_factor', {'data': float(run[k])}, ts)
+                    put(T.IMPACT, {'data': float(run[k])}, ts)
                 j = shape_at.get(k)
                 if j is not None:
                     for name, (xs, ws) in shp['shapes'].items():
-                        put(f'/vbi/{name}/shape', _polygon(head, xs, ws[j]), ts)
+                        put(T.shape_topic(name), _polygon(head, xs, ws[j]), ts)
             ts = r * period + t[-1]
             for topic, _, te, fields in extra:
                 put(topic, fields, r * period + te)
-            put('/vbi/impact_factor/crossing', {'data': float(result.impact_factor)}, ts)
-            put('/diagnostics', {'header': {'stamp': _time(ts), 'frame_id': ''}, 'status': [{
-                'level': 0, 'name': 'vbi_twin/monitor', 'message': 'crossing finished',
+            put(T.IMPACT_CROSSING, {'data': float(result.impact_factor)}, ts)
+            put(T.DIAGNOSTICS, {'header': {'stamp': _time(ts), 'frame_id': ''}, 'status': [{
+                'level': 0, 'name': T.MONITOR_ID, 'message': 'crossing finished',
                 'hardware_id': 'vbi_twin',
                 'values': [{'key': 'impact_factor',
                             'value': f'{result.impact_factor:.6f}'}]}]}, ts)

@@ -51,6 +51,7 @@ from vbi_twin.core.errors import VbiError
 from vbi_twin.io.config import apply_overrides, dump_yaml, from_dict, load_config, to_dict
 from vbi_twin.io.mcap_rosbag2 import QosProfile, Recording, Rosbag2McapWriter, cdr_encoder
 from vbi_twin.io.outputs import check_output
+from vbi_twin import topics as T
 
 _LOG = logging.getLogger(__name__)
 
@@ -59,9 +60,9 @@ CONFIG_KEY = 'vbi_twin.config'
 #: Name of an MCAP metadata record that may hold the configuration under the key ``config``.
 METADATA_NAME = 'vbi_twin'
 #: Topic of the recorded axle states.
-AXLES_TOPIC = '/vbi/axles'
+AXLES_TOPIC = T.AXLES
 #: Topic of the recorded midspan responses.
-MIDSPAN_TOPIC = '/vbi/midspan'
+MIDSPAN_TOPIC = T.MIDSPAN
 #: Positions (m) closer than this are the same; offsets within it match the configuration.
 POSITION_TOL = 1e-6
 
@@ -694,26 +695,16 @@ def resimulate(path: Union[str, Path], *, config: Optional[VbiConfig] = None,
 # A session in the nodes' topics and layouts, from an in-process run
 # --------------------------------------------------------------------------------------------
 
-#: The nodes' QoS offers (vbi_twin.nodes.messages), used for topics the source lacks.
-NODE_QOS = {
-    'step': QosProfile(history='keep_all', depth=1),
-    'exchange': QosProfile(depth=100),
-    'slow': QosProfile(depth=10),
-    'diag': QosProfile(depth=100),
-    'clock': QosProfile(depth=1, reliability='best_effort'),
-}
-#: Topic -> (type, QoS kind) of the per-step and fixed topics the nodes publish.
-NODE_TOPICS = {
-    '/clock': ('rosgraph_msgs/msg/Clock', 'clock'),
-    '/vbi/axles': ('sensor_msgs/msg/JointState', 'step'),
-    '/vbi/axles/next': ('sensor_msgs/msg/JointState', 'exchange'),
-    '/vbi/surface': ('sensor_msgs/msg/JointState', 'exchange'),
-    '/vbi/surface/slope': ('sensor_msgs/msg/JointState', 'slow'),
-    '/vbi/midspan': ('sensor_msgs/msg/JointState', 'step'),
-    '/vbi/impact_factor': ('std_msgs/msg/Float64', 'slow'),
-    '/vbi/impact_factor/crossing': ('std_msgs/msg/Float64', 'slow'),
-    '/diagnostics': ('diagnostic_msgs/msg/DiagnosticArray', 'diag'),
-}
+def _offer(spec: T.QosSpec) -> QosProfile:
+    """Return the recorded form of a QoS offer of :mod:`vbi_twin.topics`."""
+    return QosProfile(history=spec.history, depth=spec.depth, reliability=spec.reliability,
+                      durability=spec.durability)
+
+
+#: Topic -> (type, offered QoS) of the per-step and fixed topics the nodes publish.
+NODE_TOPICS = {topic: (T.topic_type(topic), T.OFFERED_QOS[topic]) for topic in (
+    T.CLOCK, T.AXLES, T.AXLES_NEXT, T.SURFACE, T.SURFACE_SLOPE, T.MIDSPAN, T.IMPACT,
+    T.IMPACT_CROSSING, T.DIAGNOSTICS)}
 
 
 def _stamp(ns: int) -> Dict[str, int]:
@@ -780,15 +771,15 @@ def write_twin_session(path: Union[str, Path], model: Any, result: Any, *,
     n = model.n_steps
     t0 = int(log_start_ns if log_start_ns is not None else time.time_ns())
     topics = dict(NODE_TOPICS)
-    structures = [s for s in ('deck', 'slab1', 'slab2') if model.structure.has(s)]
+    structures = [s for s in T.STRUCTURES if model.structure.has(s)]
     for s in structures:
-        topics[f'/vbi/{s}/shape'] = ('geometry_msgs/msg/PolygonStamped', 'slow')
+        topics[T.shape_topic(s)] = (T.SHAPE_TYPE, T.SHAPE_QOS)
     groups: Dict[str, List[int]] = {}
     for j, axle in enumerate(ids):
         groups.setdefault(_vehicle_of(axle), []).append(j)
     vehicle_rows = {v: np.array(rows, dtype=np.int64) for v, rows in groups.items()}
     for v in vehicle_rows:
-        topics[f'/vbi/trucks/{v}/state'] = ('sensor_msgs/msg/JointState', 'slow')
+        topics[T.truck_state_topic(v)] = (T.TRUCK_STATE_TYPE, T.TRUCK_STATE_QOS)
     enc = {typ: cdr_encoder(typ) for typ, _ in topics.values()}
     counts = {name: 0 for name in topics}
     every_shape = max(1, int(round(shape_period / dt)))
@@ -797,17 +788,17 @@ def write_twin_session(path: Union[str, Path], model: Any, result: Any, *,
     mid_names, rows_w, rows_m = list(ops.names), ops.w, ops.moment
     running = running_impact_factor(result.deck_mid, result.deck_mid_static)
     cs = CoupledStepper(model)
-    frame = 'road'
+    frame = T.FRAME
     custom = dict(custom_data or {})
     records = {METADATA_NAME: {'config': custom[CONFIG_KEY]}} if custom.get(CONFIG_KEY) else {}
     writer = Rosbag2McapWriter(path, flush_thread=False, flush_interval_s=3600.0,
                                custom_data=custom, metadata=records)
     with writer as w:
-        for name, (typ, kind) in topics.items():
+        for name, (typ, spec) in topics.items():
             offered = source.topics[name].offered_qos_profiles if (
                 source is not None and name in source.topics
                 and source.topics[name].type == typ
-                and source.topics[name].offered_qos_profiles) else NODE_QOS[kind]
+                and source.topics[name].offered_qos_profiles) else _offer(spec)
             w.add_topic(name, typ, offered)
 
         def put(name: str, msg: Dict[str, Any], ns: int) -> None:
@@ -827,46 +818,46 @@ def write_twin_session(path: Union[str, Path], model: Any, result: Any, *,
         def outputs(k: int) -> None:
             ns = ns_of(k)
             b = cs.bridge
-            put('/clock', {'clock': _stamp(ns)}, ns)
-            put('/vbi/midspan', js(ns, mid_names, rows_w @ b.u, rows_w @ b.v, rows_m @ b.u),
+            put(T.CLOCK, {'clock': _stamp(ns)}, ns)
+            put(T.MIDSPAN, js(ns, mid_names, rows_w @ b.u, rows_w @ b.v, rows_m @ b.u),
                 ns)
             if k % every_shape == 0:
                 for s in structures:
                     xs, ws = b.shape(s)
-                    put(f'/vbi/{s}/shape', {'header': {'stamp': _stamp(ns), 'frame_id': frame},
-                                            'polygon': {'points': [
-                                                {'x': float(a), 'y': 0.0, 'z': float(c)}
-                                                for a, c in zip(xs, ws)]}}, ns)
+                    put(T.shape_topic(s), {'header': {'stamp': _stamp(ns), 'frame_id': frame},
+                                           'polygon': {'points': [
+                                               {'x': float(a), 'y': 0.0, 'z': float(c)}
+                                               for a, c in zip(xs, ws)]}}, ns)
                 if k > 0:
-                    put('/vbi/surface/slope', js(ns, ids, cs.surf[:, 3]), ns)
+                    put(T.SURFACE_SLOPE, js(ns, ids, cs.surf[:, 3]), ns)
             if k % every_slow == 0:
                 z = cs.fleet.z
                 for v, rows in vehicle_rows.items():
-                    put(f'/vbi/trucks/{v}/state',
+                    put(T.truck_state_topic(v),
                         js(ns, [ids[r] for r in rows], z[rows, 0], z[rows, 1], z[rows, 2]), ns)
                 if np.isfinite(running[k]):
-                    put('/vbi/impact_factor', {'data': float(running[k])}, ns)
+                    put(T.IMPACT, {'data': float(running[k])}, ns)
 
         x0, xd0 = cs.fleet.kinematics(0.0)
-        put('/vbi/axles', js(0, ids, x0, xd0, fleet.static_loads), 0)
+        put(T.AXLES, js(0, ids, x0, xd0, fleet.static_loads), 0)
         for j in (1, 2):
             xj, xdj = cs.fleet.kinematics(j * dt)
-            put('/vbi/axles/next', js(ns_of(j), ids, xj, xdj), ns_of(j))
+            put(T.AXLES_NEXT, js(ns_of(j), ids, xj, xdj), ns_of(j))
         outputs(0)
         for k in range(1, n + 1):
             cs.step()
             ns = ns_of(k)
-            put('/vbi/surface', js(ns, ids, cs.surf[:, 0], cs.surf[:, 1], cs.surf[:, 2]), ns)
+            put(T.SURFACE, js(ns, ids, cs.surf[:, 0], cs.surf[:, 1], cs.surf[:, 2]), ns)
             _, xd = cs.fleet.kinematics(k * dt)
-            put('/vbi/axles', js(ns, ids, cs.x, xd, cs.f), ns)
+            put(T.AXLES, js(ns, ids, cs.x, xd, cs.f), ns)
             xn, xdn = cs.fleet.kinematics((k + 2) * dt)
-            put('/vbi/axles/next', js(ns_of(k + 2), ids, xn, xdn), ns)
+            put(T.AXLES_NEXT, js(ns_of(k + 2), ids, xn, xdn), ns)
             outputs(k)
         ns = ns_of(n)
-        put('/vbi/impact_factor/crossing', {'data': float(result.impact_factor)}, ns)
-        put('/diagnostics', {'header': {'stamp': _stamp(ns), 'frame_id': ''}, 'status': [{
+        put(T.IMPACT_CROSSING, {'data': float(result.impact_factor)}, ns)
+        put(T.DIAGNOSTICS, {'header': {'stamp': _stamp(ns), 'frame_id': ''}, 'status': [{
             'level': 0, 'name': 'vbi_replay: impact factor', 'message': 'resimulated run',
-            'hardware_id': 'vbi_twin/monitor',
+            'hardware_id': T.MONITOR_ID,
             'values': [{'key': 'state', 'value': 'finished'},
                        {'key': 'impact_factor', 'value': repr(float(result.impact_factor))},
                        {'key': 'impact_factor_moment',

@@ -30,11 +30,12 @@ import yaml
 
 from vbi_twin.io.mcap_rosbag2 import (
     RecordedMessage, Recording, default_resolver, playback_schedule)
+from vbi_twin import topics as T
 
 _LOG = logging.getLogger(__name__)
 
-CLOCK_TOPIC = '/clock'
-CLOCK_TYPE = 'rosgraph_msgs/msg/Clock'
+CLOCK_TOPIC = T.CLOCK
+CLOCK_TYPE = T.TYPES[T.CLOCK]
 #: Depth that replaces a recorded keep-all history.
 KEEP_ALL_DEPTH = 1000
 

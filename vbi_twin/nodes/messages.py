@@ -28,92 +28,39 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from sensor_msgs.msg import JointState
 
 from vbi_twin.core.vehicles import Fleet
+from vbi_twin.topics import (  # noqa: F401 - re-exported for the nodes
+    ALIVE_QOS as ALIVE_SPEC, AXLES, AXLES_BLOCK, AXLES_NEXT, BRIDGE_ID, CLOCK,
+    CLOCK_QOS as CLOCK_SPEC, CROSSINGS, DIAG_QOS as DIAG_SPEC, DIAGNOSTICS, DROPPED_TRUCK,
+    EXCHANGE_QOS as EXCHANGE_SPEC, FRAME, IMPACT, IMPACT_CROSSING, LOADS_EVERY, MALFORMED,
+    MIDSPAN, MONITOR_ID, NEGATIVE_LOAD, NON_FINITE, OUT_OF_ORDER, QosSpec, REJECT_REASONS,
+    shape_topic, SLOW_QOS as SLOW_SPEC, STEP_QOS as STEP_SPEC, STEPS, SURFACE, SURFACE_BLOCK,
+    SURFACE_SLOPE, TRAFFIC_LOADS, TRAFFIC_RECORDS, TRAFFIC_VEHICLES, TRUCK_ID,
+    truck_state_topic, UNKNOWN_TRUCK)
 
 RCLError = rclpy_implementation.RCLError
 
-# --- topic names -------------------------------------------------------------------------------
-#: Axle states from the truck nodes (JointState: x, xdot, contact force at the stamp).
-AXLES = '/vbi/axles'
-#: Announced axle kinematics ahead of time from the truck nodes (JointState: x, xdot).
-AXLES_NEXT = '/vbi/axles/next'
-#: Surface under the axles from the bridge (JointState: s, ds/dt, d2s/dt2).
-SURFACE = '/vbi/surface'
-#: Surface slope under the axles from the bridge (JointState: position = ds/dx), decimated.
-SURFACE_SLOPE = '/vbi/surface/slope'
-#: Block coupling: the truck nodes' states and kinematics of a block of steps, and the bridge's
-#: surfaces of a block (std_msgs/Float64MultiArray; see ``exchange_block``).
-AXLES_BLOCK = '/vbi/axles/block'
-SURFACE_BLOCK = '/vbi/surface/block'
-#: Midspan responses of deck and slabs from the bridge (JointState: w, dw/dt, moment).
-MIDSPAN = '/vbi/midspan'
-#: Blocks of consecutive coupled steps from the bridge, the monitor's input
-#: (std_msgs/Float64MultiArray: midspans, axle positions, contact forces; see ``step_block``).
-STEPS = '/vbi/steps'
-#: Running 1+IM of the current crossing from the monitor (std_msgs/Float64).
-IMPACT = '/vbi/impact_factor'
-#: 1+IM of each finished crossing from the monitor (std_msgs/Float64).
-IMPACT_CROSSING = '/vbi/impact_factor/crossing'
-#: Each finished crossing from the monitor (std_msgs/String: one JSON object).
-CROSSINGS = '/vbi/crossings'
-#: Vehicles of a traffic stream as they take a slot, from the truck nodes (std_msgs/String JSON).
-TRAFFIC_VEHICLES = '/vbi/traffic/vehicles'
-#: Static axle loads of a traffic stream's slots from the truck nodes, for the monitor
-#: (JointState as on ``/vbi/axles/next``, effort: load N): the announcements at the steps where
-#: a load changes, and at least every :data:`LOADS_EVERY` steps (no change up to the stamp).
-TRAFFIC_LOADS = '/vbi/traffic/loads'
-LOADS_EVERY = 100
-#: Default live traffic source: one vehicle record per message (std_msgs/String, a CSV line).
-TRAFFIC_RECORDS = '/vbi/traffic/records'
-CLOCK = '/clock'
-DIAGNOSTICS = '/diagnostics'
-
-
-def shape_topic(structure: str) -> str:
-    """Deflected-shape topic of ``'deck'``, ``'slab1'`` or ``'slab2'`` (PolygonStamped)."""
-    return f'/vbi/{structure}/shape'
-
-
-def truck_state_topic(vehicle: str) -> str:
-    """Sprung-mass state topic of one vehicle (JointState: body z, dz/dt, d2z/dt2)."""
-    return f'/vbi/trucks/{vehicle}/state'
-
-
 # --- QoS ---------------------------------------------------------------------------------------
-#: Per-step topics that the monitor or a recorder reads (``/vbi/axles``, ``/vbi/axles/next``,
-#: ``/vbi/midspan``, ``/clock``): reliable, volatile, keep all.  Nothing is lost: a reader that
-#: lags (the monitor, a recorder) holds the writer back once the writer's history is full (flow
-#: control), which keeps a lockstep run complete and deterministic.  See :func:`publish`.
-STEP_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=1,
-                      reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.VOLATILE)
-#: The bridge's answer to the trucks (``/vbi/surface``): reliable, volatile, keep last 1000.
-#: The protocol never has more than two samples in flight per truck, so nothing is overwritten
-#: while a reader lives (a recorder may lose the oldest if it lags by more than 1000 steps); a
-#: killed truck node (whose reader stays matched until its lease expires) cannot hold the
-#: bridge back.
-EXCHANGE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
-                          reliability=ReliabilityPolicy.RELIABLE,
-                          durability=DurabilityPolicy.VOLATILE)
-#: Decimated topics (shapes, vehicle states, 1+IM): reliable, volatile, keep last 10.
-SLOW_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                      reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.VOLATILE)
-#: /diagnostics: reliable, keep last 100 (bursts of events).
-DIAG_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
-                      reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.VOLATILE)
-#: /diagnostics read as a sign of life (the bridge, of the truck nodes): best effort, so that a
-#: sample being repaired does not hold back the later ones (a reliable reader delivers in order).
-ALIVE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
-                       reliability=ReliabilityPolicy.BEST_EFFORT,
-                       durability=DurabilityPolicy.VOLATILE)
-#: /clock: reliable keep all like the other per-step topics, so that a recording holds every
-#: step; ROS 2 time sources subscribe best effort, which matches a reliable offer and never
-#: holds the bridge back.
-CLOCK_QOS = STEP_QOS
+_HISTORY = {'keep_last': HistoryPolicy.KEEP_LAST, 'keep_all': HistoryPolicy.KEEP_ALL}
+_RELIABILITY = {'reliable': ReliabilityPolicy.RELIABLE,
+                'best_effort': ReliabilityPolicy.BEST_EFFORT}
+_DURABILITY = {'volatile': DurabilityPolicy.VOLATILE,
+               'transient_local': DurabilityPolicy.TRANSIENT_LOCAL}
 
-#: Frame of the road coordinate x (m along the corridor, z up).
-FRAME = 'road'
+
+def rclpy_qos(spec: QosSpec) -> QoSProfile:
+    """Return the rclpy profile of a :class:`~vbi_twin.topics.QosSpec` (its four policies)."""
+    return QoSProfile(history=_HISTORY[spec.history], depth=spec.depth,
+                      reliability=_RELIABILITY[spec.reliability],
+                      durability=_DURABILITY[spec.durability])
+
+
+#: The profiles of :mod:`vbi_twin.topics` (what each one is for is documented there).
+STEP_QOS = rclpy_qos(STEP_SPEC)
+EXCHANGE_QOS = rclpy_qos(EXCHANGE_SPEC)
+SLOW_QOS = rclpy_qos(SLOW_SPEC)
+DIAG_QOS = rclpy_qos(DIAG_SPEC)
+ALIVE_QOS = rclpy_qos(ALIVE_SPEC)
+CLOCK_QOS = rclpy_qos(CLOCK_SPEC)
 
 
 #: Called with a progress line while :func:`publish` waits for a lagging reader (the node's
@@ -163,17 +110,6 @@ def wait_for_acks(pubs: Sequence[Any], timeout: float) -> bool:
             hook(f'waiting for the readers of {", ".join(p.topic_name for p in left)} to '
                  'acknowledge the last samples')
     return not left
-
-
-# --- rejection reasons (counters on /diagnostics) ----------------------------------------------
-NON_FINITE = 'non_finite'
-NEGATIVE_LOAD = 'negative_load'
-UNKNOWN_TRUCK = 'unknown_truck'
-OUT_OF_ORDER = 'out_of_order'
-MALFORMED = 'malformed'
-DROPPED_TRUCK = 'dropped_truck'
-REJECT_REASONS = (NON_FINITE, NEGATIVE_LOAD, UNKNOWN_TRUCK, OUT_OF_ORDER, MALFORMED,
-                  DROPPED_TRUCK)
 
 
 class Rejected(Exception):
