@@ -41,7 +41,6 @@ from dataclasses import dataclass, field
 import logging
 from pathlib import Path
 import re
-import struct
 import time
 from typing import Any, Callable, Dict, Iterable, List, Mapping, Optional, Sequence, Tuple
 from typing import Union
@@ -51,7 +50,7 @@ import numpy as np
 from vbi_twin.io.mcap_rosbag2 import Recording, Rosbag2McapWriter, ScanReport, cdr_encoder
 from vbi_twin.io.outputs import check_output
 from vbi_twin.io.rerun_sink import CorridorLayout, RerunSink, auto_exaggeration
-from vbi_twin import topics as T
+from vbi_twin import cdr, topics as T
 
 _LOG = logging.getLogger(__name__)
 
@@ -97,94 +96,9 @@ def topic_role(topic: str, extra: Optional[Mapping[str, str]] = None
     return None
 
 
-# --------------------------------------------------------------------------------------------
-# Fast CDR decoders of the per-step types (little-endian CDR, ROS 2's default); anything else
-# is decoded from its recorded schema by mcap_ros2.  Checked against mcap_ros2 in the tests.
-# Bytes that are not such a message raise ValueError (UnicodeDecodeError for a bad string).
-# --------------------------------------------------------------------------------------------
-
-def _unpack(fmt: str, b: bytes, off: int) -> Tuple[Any, ...]:
-    """``struct.unpack_from`` that raises ValueError when the bytes end early."""
-    try:
-        return struct.unpack_from(fmt, b, off)
-    except struct.error as exc:
-        raise ValueError(f'CDR bytes end early ({exc})') from None
-
-
-class _Msg:
-    """Attribute bag of a decoded message."""
-
-    def __init__(self, **kw: Any) -> None:
-        self.__dict__.update(kw)
-
-
-def _al(off: int, a: int) -> int:
-    """Align ``off`` (from the start of the buffer) to ``a`` bytes of the CDR payload."""
-    return 4 + ((off - 4 + a - 1) // a) * a
-
-
-def _header(b: bytes) -> Tuple[Any, int]:
-    sec, nsec, flen = _unpack('<iII', b, 4)
-    if flen < 1 or 16 + flen > len(b):
-        raise ValueError('bad header string')
-    frame = b[16:16 + flen - 1].decode('utf-8')
-    return _Msg(stamp=_Msg(sec=sec, nanosec=nsec), frame_id=frame), 16 + flen
-
-
-def _seq_len(b: bytes, off: int) -> Tuple[int, int]:
-    off = _al(off, 4)
-    (n,) = _unpack('<I', b, off)
-    return n, off + 4
-
-
-def _f64_seq(b: bytes, off: int) -> Tuple[np.ndarray, int]:
-    n, off = _seq_len(b, off)
-    if n:
-        off = _al(off, 8)
-    return np.frombuffer(b, '<f8', n, off), off + 8 * n
-
-
-def _fast_joint_state(b: bytes) -> Any:
-    head, off = _header(b)
-    n, off = _seq_len(b, off)
-    names = []
-    for _ in range(n):
-        off = _al(off, 4)
-        (ln,) = _unpack('<I', b, off)
-        off += 4
-        if ln < 1 or off + ln > len(b):
-            raise ValueError('bad name string')
-        names.append(b[off:off + ln - 1].decode('utf-8'))
-        off += ln
-    pos, off = _f64_seq(b, off)
-    vel, off = _f64_seq(b, off)
-    eff, off = _f64_seq(b, off)
-    return _Msg(header=head, name=names, position=pos, velocity=vel, effort=eff)
-
-
-def _fast_polygon(b: bytes) -> Any:
-    head, off = _header(b)
-    n, off = _seq_len(b, off)
-    xyz = np.frombuffer(b, '<f4', 3 * n, off).reshape(n, 3).astype(float)
-    return _Msg(header=head, xyz=xyz)
-
-
-def _fast_clock(b: bytes) -> Any:
-    sec, nsec = _unpack('<iI', b, 4)
-    return _Msg(clock=_Msg(sec=sec, nanosec=nsec))
-
-
-def _fast_float64(b: bytes) -> Any:
-    return _Msg(data=_unpack('<d', b, 4)[0])
-
-
-#: Message type -> fast decoder of little-endian CDR bytes.
-FAST_DECODERS: Dict[str, Callable[[bytes], Any]] = {
-    'sensor_msgs/msg/JointState': _fast_joint_state,
-    'geometry_msgs/msg/PolygonStamped': _fast_polygon,
-    'rosgraph_msgs/msg/Clock': _fast_clock,
-    'std_msgs/msg/Float64': _fast_float64,
-}
+#: Message type -> fast decoder of little-endian CDR bytes (:mod:`vbi_twin.cdr`; bytes that are
+#: not such a message raise ValueError); anything else is decoded from its recorded schema.
+FAST_DECODERS = cdr.DECODERS
 
 
 def decoder_for(recording: Recording, topic: str, fast: bool = True) -> Callable[[bytes], Any]:

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import array
 import math
-import struct
 import time
 from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 
@@ -27,6 +26,8 @@ from rclpy.impl.implementation_singleton import rclpy_implementation
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
+from vbi_twin import cdr
+from vbi_twin.cdr import clock_bytes, Decoded, JointStateLayout, PolygonLayout  # noqa: F401
 from vbi_twin.core.vehicles import Fleet
 from vbi_twin.topics import (  # noqa: F401 - re-exported for the nodes
     ALIVE_QOS as ALIVE_SPEC, AXLES, AXLES_BLOCK, AXLES_NEXT, BRIDGE_ID, CLOCK,
@@ -241,120 +242,10 @@ class AxleIndex:
         return self._cache[key]
 
 
-# --- JointState on the wire -------------------------------------------------------------------
-# The per-step topics carry sensor_msgs/JointState.  On the hot paths the nodes encode and decode
-# its CDR bytes themselves (raw publishers and subscriptions): converting rclpy message objects
-# costs more than the rest of a step.  The bytes are those rclpy/Fast CDR produce (little-endian
-# CDR, encapsulation 0x0001; alignment relative to the byte after the 4-byte encapsulation), so
-# any ROS 2 tool reads them as ordinary JointState messages.
-
-_ENCAP = b'\x00\x01\x00\x00'
-_U32 = struct.Struct('<I')
-_STAMP = struct.Struct('<iI')
-
-
-def _stamp_bytes(k: int, dt: float) -> bytes:
-    """CDR of the stamp of step ``k`` (int32 sec, uint32 nanosec), as :func:`step_stamp`."""
-    ns = int(round(k * dt * 1e9))
-    return _STAMP.pack(ns // 1_000_000_000, ns % 1_000_000_000)
-
-
-def _cdr_string(text: str, offset: int) -> Tuple[bytes, int]:
-    """CDR of a string starting at ``offset`` (payload-relative): padding, length, bytes, NUL."""
-    data = text.encode('utf-8') + b'\x00'
-    pad = (-offset) % 4
-    return b'\x00' * pad + _U32.pack(len(data)) + data, offset + pad + 4 + len(data)
-
-
-class JointStateLayout:
+# --- CDR on the wire (vbi_twin.cdr) ------------------------------------------------------------
+class JointStateReader(cdr.JointStateReader):
     """
-    The byte layout of JointState messages with one name list (and frame id).
-
-    Everything but the stamp and the float64 arrays is fixed for a name list, so it is built
-    once; :meth:`encode` then only packs the stamp and copies the arrays.
-    """
-
-    def __init__(self, names: Sequence[str], frame_id: str = FRAME) -> None:
-        self.names = tuple(names)
-        self.n = len(self.names)
-        parts = []
-        off = 8                                   # after the stamp (int32 sec, uint32 nanosec)
-        blob, off = _cdr_string(frame_id, off)
-        parts.append(blob)
-        pad = (-off) % 4
-        parts.append(b'\x00' * pad + _U32.pack(self.n))
-        off += pad + 4
-        for name in self.names:
-            blob, off = _cdr_string(name, off)
-            parts.append(blob)
-        #: frame id and names, as they follow the stamp
-        self.head = b''.join(parts)
-        self.end_head = off
-        # offsets of the three sequences when all have n values, or are empty
-        self._tails: Dict[Tuple[bool, bool, bool], tuple] = {}
-
-    def _tail(self, present: Tuple[bool, bool, bool]) -> tuple:
-        """Padding/count prefixes and the offset of each array, for fields present or empty."""
-        hit = self._tails.get(present)
-        if hit is not None:
-            return hit
-        off = self.end_head
-        prefixes, offsets = [], []
-        for full in present:
-            pad = (-off) % 4
-            count = self.n if full else 0
-            pre = b'\x00' * pad + _U32.pack(count)
-            off += pad + 4
-            if count:
-                pad8 = (-off) % 8
-                pre += b'\x00' * pad8
-                off += pad8
-                offsets.append(off)
-                off += 8 * count
-            else:
-                offsets.append(-1)
-            prefixes.append(pre)
-        hit = self._tails[present] = (tuple(prefixes), tuple(offsets), off)
-        return hit
-
-    def encode(self, k: int, dt: float, position: Optional[np.ndarray] = None,
-               velocity: Optional[np.ndarray] = None,
-               effort: Optional[np.ndarray] = None) -> bytes:
-        """CDR bytes of the message stamped with step ``k`` (fields None are empty)."""
-        fields = (position, velocity, effort)
-        prefixes, _, _ = self._tail(tuple(f is not None for f in fields))
-        parts = [_ENCAP, _stamp_bytes(k, dt), self.head]
-        for pre, values in zip(prefixes, fields):
-            parts.append(pre)
-            if values is not None:
-                arr = np.ascontiguousarray(values, dtype='<f8')
-                if arr.shape != (self.n,):
-                    raise ValueError(f'{arr.shape[0]} values for {self.n} names')
-                parts.append(arr.tobytes())
-        return b''.join(parts)
-
-
-class Decoded:
-    """
-    A JointState read from its CDR bytes.
-
-    Attributes
-    ----------
-    sec, nanosec : int
-        Stamp.
-    name : tuple of str
-        Names.
-    position, velocity, effort : ndarray
-        Float64 arrays (views into the bytes; empty when the field is empty).
-
-    """
-
-    __slots__ = ('sec', 'nanosec', 'name', 'position', 'velocity', 'effort')
-
-
-class JointStateReader:
-    """
-    Decode JointState CDR bytes; the name lists seen are cached (they rarely change).
+    Decode JointState CDR bytes (:class:`vbi_twin.cdr.JointStateReader`) for a node.
 
     Raises
     ------
@@ -363,76 +254,9 @@ class JointStateReader:
 
     """
 
-    def __init__(self) -> None:
-        self._layouts: List[JointStateLayout] = []
-
-    def _layout(self, raw: bytes) -> Tuple[tuple, int]:
-        """Names and the (absolute) offset after them: from the cache or by parsing."""
-        for lay in self._layouts:
-            if raw.startswith(lay.head, 12):
-                return lay.names, 4 + lay.end_head
-        names, frame, end = self._parse_head(raw)
-        lay = JointStateLayout(names, frame)
-        if raw.startswith(lay.head, 12):
-            # our own (zero-padded) encoding: remember it; other writers' padding bytes are
-            # arbitrary, so their messages are parsed each time
-            if len(self._layouts) > 16:
-                self._layouts.pop(0)
-            self._layouts.append(lay)
-        return names, end
-
-    @staticmethod
-    def _parse_head(raw: bytes) -> Tuple[tuple, str, int]:
-        def string(off: int) -> Tuple[str, int]:
-            off += (-(off - 4)) % 4
-            (size,) = _U32.unpack_from(raw, off)
-            if off + 4 + size > len(raw):
-                raise Rejected(MALFORMED, 'bad string in JointState bytes')
-            if size == 0:
-                return '', off + 4
-            return raw[off + 4:off + 3 + size].decode('utf-8', 'replace'), off + 4 + size
-        try:
-            frame, off = string(12)
-            off += (-(off - 4)) % 4
-            (count,) = _U32.unpack_from(raw, off)
-            off += 4
-            if count > len(raw):
-                raise Rejected(MALFORMED, 'bad name count in JointState bytes')
-            names = []
-            for _ in range(count):
-                name, off = string(off)
-                names.append(name)
-        except struct.error:
-            raise Rejected(MALFORMED, 'truncated JointState bytes') from None
-        return tuple(names), frame, off
-
-    def decode(self, raw: bytes) -> Decoded:
-        """Read a JointState's stamp, names and arrays."""
-        if len(raw) < 24 or raw[:2] != b'\x00\x01':
-            raise Rejected(MALFORMED, 'not little-endian CDR JointState bytes')
-        names, off = self._layout(raw)
-        out = Decoded()
-        out.sec, out.nanosec = _STAMP.unpack_from(raw, 4)
-        out.name = names
-        arrays = []
-        try:
-            for _ in range(3):
-                off += (-(off - 4)) % 4
-                (count,) = _U32.unpack_from(raw, off)
-                off += 4
-                if count:
-                    off += (-(off - 4)) % 8
-                    arrays.append(np.frombuffer(raw, dtype='<f8', count=count, offset=off))
-                    off += 8 * count
-                else:
-                    arrays.append(_EMPTY)
-        except (struct.error, ValueError):
-            raise Rejected(MALFORMED, 'truncated JointState bytes') from None
-        out.position, out.velocity, out.effort = arrays
-        return out
-
-
-_EMPTY = np.zeros(0)
+    def error(self, detail: str) -> Exception:
+        """Return the rejection of bad bytes."""
+        return Rejected(MALFORMED, detail)
 
 
 # --- message builders --------------------------------------------------------------------------
@@ -451,32 +275,6 @@ def joint_state(stamp: Time, names: List[str], position: Optional[np.ndarray] = 
     if effort is not None:
         msg.effort = as_array(effort)
     return msg
-
-
-class PolygonLayout:
-    """
-    The byte layout of the deflected-shape PolygonStamped of one structure (fixed x).
-
-    Points ``(x, 0, w)`` as float32, the frame :data:`FRAME`; :meth:`encode` packs the stamp
-    and the displacements (the bytes rclpy gives :func:`polygon`'s message).
-    """
-
-    def __init__(self, x: np.ndarray, frame_id: str = FRAME) -> None:
-        blob, off = _cdr_string(frame_id, 8)
-        self.n = len(x)
-        self.head = blob + b'\x00' * ((-off) % 4) + _U32.pack(self.n)
-        self.pts = np.zeros((self.n, 3), dtype='<f4')
-        self.pts[:, 0] = x
-
-    def encode(self, k: int, dt: float, w: np.ndarray) -> bytes:
-        """CDR bytes of the shape ``w`` (m, up +) at step ``k``."""
-        self.pts[:, 2] = w
-        return b''.join((_ENCAP, _stamp_bytes(k, dt), self.head, self.pts.tobytes()))
-
-
-def clock_bytes(k: int, dt: float) -> bytes:
-    """CDR bytes of the rosgraph_msgs/Clock of step ``k``."""
-    return _ENCAP + _stamp_bytes(k, dt)
 
 
 def polygon(stamp: Time, x: np.ndarray, w: np.ndarray) -> PolygonStamped:
