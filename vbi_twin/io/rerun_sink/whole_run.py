@@ -1,0 +1,163 @@
+"""A whole in-process run to a rerun sink (``vbi-twin view``, ``--rerun``)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Dict, List, Optional, Tuple, Union
+
+import numpy as np
+from vbi_twin.io.rerun_sink.blueprint import (
+    auto_exaggeration, CorridorLayout, STRUCTURES, TIMELINE)
+from vbi_twin.io.rerun_sink.sink import open_sink, RerunSink
+
+
+def running_impact_factor(dyn: np.ndarray, static: np.ndarray, threshold: float = 0.1
+                          ) -> np.ndarray:
+    """
+    Return the running 1+IM: ``max |dyn|`` so far over ``max |static|`` so far.
+
+    NaN while the static maximum so far is below ``threshold`` times its final value (the
+    ratio of two near-zero numbers before the truck reaches the deck is meaningless).
+    """
+    d = np.maximum.accumulate(np.abs(np.asarray(dyn, dtype=float)))
+    s = np.maximum.accumulate(np.abs(np.asarray(static, dtype=float)))
+    out = np.full(d.shape, np.nan)
+    if not len(s) or s[-1] <= 0.0:
+        return out
+    ok = s >= threshold * s[-1]
+    out[ok] = d[ok] / s[ok]
+    return out
+
+
+def sample_shapes(model: Any, every: int, n_steps: Optional[int] = None) -> Dict[str, Any]:
+    """
+    Re-run a model with :class:`~vbi_twin.core.stepper.CoupledStepper` and sample its state.
+
+    Parameters
+    ----------
+    model : Model
+        The built model (the staggered scheme: shapes of an ``iterated`` run are those of the
+        staggered run, which differ by the coupling error only).
+    every : int
+        Sample every ``every`` steps (and at the last step).
+    n_steps : int, optional
+        Steps to run (default ``model.n_steps``).
+
+    Returns
+    -------
+    dict
+        ``t`` (n,), ``shapes`` {name: (x, [w_k])}, ``axle_x`` (n, nax), ``axle_w`` (n, nax)
+        (surface under each axle, m).
+
+    """
+    from vbi_twin.core.stepper import CoupledStepper
+    n_steps = int(model.n_steps if n_steps is None else n_steps)
+    every = max(1, int(every))
+    cs = CoupledStepper(model)
+    names = [n for n in STRUCTURES if model.structure.has(n)]
+    xs: Dict[str, np.ndarray] = {}
+    ws: Dict[str, List[np.ndarray]] = {n: [] for n in names}
+    ts, ax, aw = [], [], []
+
+    def sample() -> None:
+        ts.append(cs.t)
+        for n in names:
+            x, w = cs.bridge.shape(n)
+            xs.setdefault(n, x)
+            ws[n].append(w)
+        ax.append(np.array(cs.x, dtype=float))
+        aw.append(np.array(cs.surf[:, 0], dtype=float))
+
+    sample()
+    for k in range(1, n_steps + 1):
+        cs.step()
+        if k % every == 0 or k == n_steps:
+            sample()
+    return {'t': np.array(ts), 'shapes': {n: (xs[n], ws[n]) for n in names},
+            'axle_x': np.array(ax), 'axle_w': np.array(aw)}
+
+
+def static_reference(model: Any, samples: int = 400) -> float:
+    """
+    Largest quasi-static deck midspan deflection (m) of a model's run (for the view range).
+
+    The static axle loads swept along their scheduled positions at ``samples`` times.
+    """
+    from vbi_twin.core.responses import quasi_static
+    from vbi_twin.core.stepper import FleetStepper
+    fs = FleetStepper(model.fleet, model.structure.nm, model.profile)
+    ts = np.linspace(0.0, model.n_steps * model.dt, int(samples))
+    xs = np.array([fs.kinematics(t)[0] for t in ts])
+    w, _ = quasi_static(model, xs)
+    return float(np.max(np.abs(w))) if len(w) else 0.0
+
+
+def axle_labels(model: Any) -> List[str]:
+    """Axle names ``<vehicle>/<i>`` of a model's fleet, in fleet order."""
+    fleet = model.fleet
+    count: Dict[int, int] = {}
+    out = []
+    for v in np.asarray(fleet.vehicle, dtype=int):
+        i = count.get(v, 0)
+        count[v] = i + 1
+        out.append(f'{fleet.names[v]}/{i}')
+    return out
+
+
+def log_result(sink: RerunSink, result: Any, model: Any = None, *,
+               shape_rate_hz: float = 50.0, with_shapes: bool = True) -> Dict[str, int]:
+    """
+    Log a whole :class:`~vbi_twin.core.simulate.Result` of :func:`simulate` to ``sink``.
+
+    Histories at every step (midspans, contact forces, running 1+IM), the crossing's 1+IM at
+    the end, and (``with_shapes``) deflected shapes and axle points at ``shape_rate_hz``
+    re-computed with the stepper.  Returns the rows logged per kind.
+    """
+    from vbi_twin.core.model import build_model
+    model = model if model is not None else build_model(result.config)
+    if sink.layout is None:
+        sink.layout = CorridorLayout.from_model(model)
+    names = axle_labels(model)
+    sink.log_static(names)
+    t = np.asarray(result.t, dtype=float)
+    counts = {
+        'deck': sink.series_midspan('deck', t, result.deck_mid),
+        'deck_static': sink.series_midspan('deck_static', t, result.deck_mid_static),
+    }
+    if model.structure.has('slab1'):
+        counts['slab1'] = sink.series_midspan('slab1', t, result.slab1_mid)
+        counts['slab2'] = sink.series_midspan('slab2', t, result.slab2_mid)
+    f = np.asarray(result.contact_force, dtype=float)
+    counts['contact_force'] = sum(sink.series_contact_force(n, t, f[:, j])
+                                  for j, n in enumerate(names))
+    counts['running'] = sink.series_impact_factor(
+        t, running_impact_factor(result.deck_mid, result.deck_mid_static))
+    ifac = float(result.impact_factor)
+    sink.rec.set_time(TIMELINE, duration=float(t[-1]))
+    sink.log_crossing(ifac, ', '.join(model.fleet.names))
+    counts['crossing'] = 1
+    if with_shapes:
+        every = max(1, int(round(1.0 / (shape_rate_hz * model.dt))))
+        s = sample_shapes(model, every, len(t) - 1)
+        counts['shapes'] = 0
+        for n, (x, w) in s['shapes'].items():
+            counts['shapes'] += sink.series_shapes(n, s['t'], [x] * len(w), w)
+        counts['axles'] = sink.series_axles(s['t'], list(s['axle_x']), list(s['axle_w']),
+                                            [names] * len(s['t']))
+    return counts
+
+
+def view_result(result: Any, model: Any = None, *, rrd: Optional[Union[str, Path]] = None,
+                connect: Optional[str] = None, serve: bool = False, port: int = 9876,
+                exaggeration: Optional[float] = None, shape_rate_hz: float = 50.0
+                ) -> Tuple[RerunSink, Dict[str, int]]:
+    """Open a sink with one destination, log a run to it and return ``(sink, counts)``."""
+    from vbi_twin.core.model import build_model
+    model = model if model is not None else build_model(result.config)
+    layout = CorridorLayout.from_model(model)
+    w_ref = float(np.max(np.abs(result.deck_mid_static))) or 0.005
+    exag = exaggeration if exaggeration is not None else auto_exaggeration(layout, w_ref)
+    sink = open_sink(rrd=rrd, connect=connect, serve=serve, port=port, exaggeration=exag,
+                     layout=layout, w_ref=w_ref)
+    counts = log_result(sink, result, model, shape_rate_hz=shape_rate_hz)
+    return sink, counts
