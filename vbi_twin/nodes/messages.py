@@ -1,5 +1,8 @@
 """
-Topics, QoS profiles and message conversion shared by the bridge, truck and monitor nodes.
+Message conversion shared by the bridge, truck and monitor nodes, and their rclpy QoS profiles.
+
+The topic names, QoS specs, status ids and rejection reasons live in :mod:`vbi_twin.topics`
+(re-exported here), the CDR codec of the per-step messages in :mod:`vbi_twin.cdr`.
 
 Only standard interfaces are used (sensor_msgs, std_msgs, geometry_msgs, rosgraph_msgs,
 diagnostic_msgs).  Every per-step message is stamped with the simulation time of the state it
