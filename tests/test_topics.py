@@ -17,7 +17,7 @@ from vbi_twin.io.resimulate import write_twin_session
 
 
 def _policies(profile):
-    """The four policies of an rclpy profile, by their rmw names."""
+    """Return the four policies of an rclpy profile, by their rmw names."""
     return (profile.history.name.lower(), profile.depth, profile.reliability.name.lower(),
             profile.durability.name.lower())
 
