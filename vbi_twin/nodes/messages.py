@@ -22,7 +22,7 @@ from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import Point32, PolygonStamped
+from geometry_msgs.msg import PolygonStamped  # noqa: F401 - the shape topics' type
 import numpy as np
 import rclpy
 from rclpy.impl.implementation_singleton import rclpy_implementation
@@ -277,15 +277,6 @@ def joint_state(stamp: Time, names: List[str], position: Optional[np.ndarray] = 
         msg.velocity = as_array(velocity)
     if effort is not None:
         msg.effort = as_array(effort)
-    return msg
-
-
-def polygon(stamp: Time, x: np.ndarray, w: np.ndarray) -> PolygonStamped:
-    """Deflected shape as a polygon in the road frame: point (x, 0, w), m (float32 fields)."""
-    msg = PolygonStamped()
-    msg.header.stamp = stamp
-    msg.header.frame_id = FRAME
-    msg.polygon.points = [Point32(x=float(a), y=0.0, z=float(b)) for a, b in zip(x, w)]
     return msg
 
 
