@@ -11,10 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-# transitional: these moved to vbi_twin.core.responses
-from vbi_twin.core.responses import influence_vectors, operator_vector, quasi_static  # noqa
-
-__all__ = ['impact_factor', 'influence_vectors', 'operator_vector', 'quasi_static']
+__all__ = ['impact_factor']
 
 
 def impact_factor(dynamic: np.ndarray, static: np.ndarray) -> float:

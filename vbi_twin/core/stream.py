@@ -26,8 +26,8 @@ that reaches the deck during that free vibration joins the crossing.  Per crossi
   and the same with the midspan moment ``EI w''`` (:func:`vbi_twin.core.impact.impact_factor`);
 - ``w_static`` is the quasi-static sweep of the axles present, their static loads at their
   positions at every step, with the influence vectors of
-  :func:`vbi_twin.core.impact.influence_vectors` (the computation of
-  :func:`vbi_twin.core.impact.quasi_static`, done segment by segment);
+  :func:`vbi_twin.core.responses.influence_vectors` (the computation of
+  :func:`vbi_twin.core.responses.quasi_static`, done segment by segment);
 - the contact-force extremes of the axles on the corridor, wheel lift-off, and a flag when
   1+IM exceeds ``limit`` (default 1.33).
 
@@ -61,9 +61,9 @@ from vbi_twin.core import kernels
 from vbi_twin.core.config import VbiConfig, VehicleConfig
 from vbi_twin.core.errors import ConfigError, DivergenceError, UnphysicalResponseError
 from vbi_twin.core.guard import RESPONSE_RATIO, ResponseGuard, zero_damping_warning
-from vbi_twin.core.impact import influence_vectors
 from vbi_twin.core.model import build_model, Model, STEPS_PER_PERIOD
 from vbi_twin.core.profiles import ProfileArrays
+from vbi_twin.core.responses import influence_vectors
 from vbi_twin.core.stepper import BridgeStepper, FleetStepper
 from vbi_twin.core.vehicles import build_fleet, Fleet, time_off_deck
 
@@ -361,7 +361,7 @@ class QuasiStatic:
     """
     Quasi-static deck midspan deflection and moment of static axle loads at given positions.
 
-    The computation of :func:`vbi_twin.core.impact.quasi_static` (influence vectors of the
+    The computation of :func:`vbi_twin.core.responses.quasi_static` (influence vectors of the
     midspan deflection and moment, sampled under every axle), for any set of axles.
 
     Parameters

@@ -77,8 +77,8 @@ from vbi_twin.nodes.runtime import duration, run, TwinNode
 
 REGISTER, RUNNING, FINISHED = 'registering', 'running', 'finished'
 _PHASE_PLAN, _PHASE_FORCES = 'plan', 'forces'
-HARDWARE_ID = 'vbi_twin/bridge'
-TRUCK_HARDWARE_ID = 'vbi_twin/truck'
+HARDWARE_ID = m.BRIDGE_ID
+TRUCK_HARDWARE_ID = m.TRUCK_ID
 #: Wall s to wait for a sample that a truck sent before a later one that has come (DDS repairs
 #: a lost sample within a heartbeat period, 3 s by default, and holds the later ones back).
 REPAIR_S = 10.0

@@ -46,7 +46,7 @@ from vbi_twin.nodes.messages import RCLError
 from vbi_twin.nodes.params import choice, flag, integer, names, number, Setting, text
 from vbi_twin.nodes.runtime import run, TwinNode
 
-HARDWARE_ID = 'vbi_twin/truck'
+HARDWARE_ID = m.TRUCK_ID
 #: Steps by which the kinematics are announced ahead of the state.
 LOOKAHEAD = 2
 #: Steps run ahead (off the corridor) per callback before the node lets its executor in.
@@ -431,7 +431,7 @@ class TruckNode(TwinNode):
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         for st in msg.status:
-            if st.hardware_id == 'vbi_twin/bridge' and m.status_values(st).get('state') \
+            if st.hardware_id == m.BRIDGE_ID and m.status_values(st).get('state') \
                     in ('finished', 'failed'):
                 if self.settings['exit_when_done'] and self.registered:
                     self.get_logger().info(f'bridge {m.status_values(st)["state"]}: exiting')
