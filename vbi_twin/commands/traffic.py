@@ -11,10 +11,15 @@ are appended to ``DIR/crossings.csv`` as they complete and the counters are writ
 completes and none is kept, also with ``--json``, whose one object lists the ``results``
 first, as they come, and the counters after them.
 
-Exit codes: 0 at least one crossing; 1 no crossing (every record rejected or unusable: the
-reason is printed); 2 bad options (checked before anything runs), a missing or unreadable
-feed, a feed without records, a CSV header without a required column or with one twice,
-an ``--out`` that is no writable directory.
+A run whose state becomes non-finite or whose response is no longer physical
+(:class:`vbi_twin.core.guard.ResponseGuard`) stops after reporting and writing every crossing
+up to there and the counters, with the reason in ``stopped``; undamped structures get a
+warning (``warnings``).
+
+Exit codes: 0 at least one crossing and no stop; 1 a stopped run, or no crossing (every record
+rejected or unusable: the reason is printed); 2 bad options (checked before anything runs), a
+missing or unreadable feed, a feed without records, a CSV header without a required column or
+with one twice, an ``--out`` that is no writable directory.
 """
 
 from __future__ import annotations
@@ -29,7 +34,7 @@ import time
 from typing import Any, Dict, List, Optional
 
 from vbi_twin.commands.common import _finite, _json_default, add_config_args, config_from_args
-from vbi_twin.core.errors import ConfigError, VbiError
+from vbi_twin.core.errors import ConfigError, DivergenceError, VbiError
 from vbi_twin.core.stream import CROSSING_COLUMNS, LIMIT, TrafficStream
 from vbi_twin.core.traffic import KMH_MS, LIMITS, vehicles_from_records
 from vbi_twin.io.outputs import check_output_dir
@@ -163,6 +168,7 @@ def cmd_traffic(args: argparse.Namespace) -> int:
         raise ConfigError('--out', args.out, f'a writable directory ({exc})') from None
     json_out: Optional[JsonResults] = JsonResults() if args.json else None
     crossings = 0
+    stopped = None
     t0 = time.perf_counter()
     try:
         for res in stream:
@@ -179,6 +185,8 @@ def cmd_traffic(args: argparse.Namespace) -> int:
                     f'1+IM {res.impact_factor:.4f} (moment {res.impact_factor_moment:.4f})  '
                     f'w_min {res.deck_midspan_min_m * 1e3:8.3f} mm  '
                     f'{len(res.vehicles)} vehicle(s): {" ".join(res.vehicles)}{flag}\n')
+    except DivergenceError as exc:
+        stopped = str(exc)
     finally:
         if csv_out is not None:
             csv_out.close()
@@ -193,6 +201,7 @@ def cmd_traffic(args: argparse.Namespace) -> int:
         'crossings': crossings, 'flagged': stream.stats.flagged, 'limit': args.flag_above,
         'simulated_s': stream.bridge.t, 'wall_s': wall,
         'crossings_csv': str(out / 'crossings.csv') if out else None,
+        'stopped': stopped, 'warnings': list(stream.warnings),
     }
     if out:
         (out / 'traffic_stats.json').write_text(json.dumps(summary, indent=2) + '\n')
@@ -207,8 +216,14 @@ def cmd_traffic(args: argparse.Namespace) -> int:
             f'{crossings} crossings of {stream.stats.admitted} vehicles, '
             f'{stream.stats.flagged} flagged above 1+IM = {args.flag_above:g}; '
             f'{stream.bridge.t:.1f} s simulated in {wall:.1f} s\n')
+        for warning in stream.warnings:
+            sys.stdout.write(f'warning: {warning}\n')
+        if stopped is not None:
+            sys.stdout.write(f'stopped: {stopped}\n')
         if out:
             sys.stdout.write(f'crossings appended to {out / "crossings.csv"}\n')
+    if stopped is not None:
+        raise VbiError(f'the run stopped after {crossings} crossings: {stopped}')
     if crossings == 0:
         raise VbiError(empty_result(feed_stats, unusable, stream))
     return 0

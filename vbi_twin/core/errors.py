@@ -28,3 +28,23 @@ class DivergenceError(VbiError, RuntimeError):
 
 class ResultError(VbiError, RuntimeError):
     """A run finished but its result means nothing (no steps, or a non-finite 1+IM)."""
+
+
+class UnphysicalResponseError(DivergenceError):
+    """
+    The response left the range a bridge can have, so the run stopped.
+
+    Attributes
+    ----------
+    t : float
+        Time (s) of the first step beyond the bound.
+    value, bound : float
+        The offending response and the bound it exceeded (same unit, e.g. m).
+
+    """
+
+    def __init__(self, message: str, t: float, value: float, bound: float) -> None:
+        self.t = t
+        self.value = value
+        self.bound = bound
+        super().__init__(message)

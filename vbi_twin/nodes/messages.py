@@ -1,5 +1,8 @@
 """
-Topics, QoS profiles and message conversion shared by the bridge, truck and monitor nodes.
+Message conversion shared by the bridge, truck and monitor nodes, and their rclpy QoS profiles.
+
+The topic names, QoS specs, status ids and rejection reasons live in :mod:`vbi_twin.topics`
+(re-exported here), the CDR codec of the per-step messages in :mod:`vbi_twin.cdr`.
 
 Only standard interfaces are used (sensor_msgs, std_msgs, geometry_msgs, rosgraph_msgs,
 diagnostic_msgs).  Every per-step message is stamped with the simulation time of the state it
@@ -14,106 +17,54 @@ from __future__ import annotations
 
 import array
 import math
-import struct
 import time
 from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import Point32, PolygonStamped
+from geometry_msgs.msg import PolygonStamped  # noqa: F401 - the shape topics' type
 import numpy as np
 import rclpy
 from rclpy.impl.implementation_singleton import rclpy_implementation
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
+from vbi_twin import cdr
+from vbi_twin.cdr import clock_bytes, Decoded, JointStateLayout, PolygonLayout  # noqa: F401
 from vbi_twin.core.vehicles import Fleet
+from vbi_twin.topics import (  # noqa: F401 - re-exported for the nodes
+    ALIVE_QOS as ALIVE_SPEC, AXLES, AXLES_BLOCK, AXLES_NEXT, BRIDGE_ID, CLOCK,
+    CLOCK_QOS as CLOCK_SPEC, CROSSINGS, DIAG_QOS as DIAG_SPEC, DIAGNOSTICS, DROPPED_TRUCK,
+    EXCHANGE_QOS as EXCHANGE_SPEC, FRAME, IMPACT, IMPACT_CROSSING, LOADS_EVERY, MALFORMED,
+    MIDSPAN, MONITOR_ID, NEGATIVE_LOAD, NON_FINITE, OUT_OF_ORDER, QosSpec, REJECT_REASONS,
+    shape_topic, SLOW_QOS as SLOW_SPEC, STEP_QOS as STEP_SPEC, STEPS, SURFACE, SURFACE_BLOCK,
+    SURFACE_SLOPE, TRAFFIC_LOADS, TRAFFIC_RECORDS, TRAFFIC_VEHICLES, TRUCK_ID,
+    truck_state_topic, UNKNOWN_TRUCK)
 
 RCLError = rclpy_implementation.RCLError
 
-# --- topic names -------------------------------------------------------------------------------
-#: Axle states from the truck nodes (JointState: x, xdot, contact force at the stamp).
-AXLES = '/vbi/axles'
-#: Announced axle kinematics ahead of time from the truck nodes (JointState: x, xdot).
-AXLES_NEXT = '/vbi/axles/next'
-#: Surface under the axles from the bridge (JointState: s, ds/dt, d2s/dt2).
-SURFACE = '/vbi/surface'
-#: Surface slope under the axles from the bridge (JointState: position = ds/dx), decimated.
-SURFACE_SLOPE = '/vbi/surface/slope'
-#: Block coupling: the truck nodes' states and kinematics of a block of steps, and the bridge's
-#: surfaces of a block (std_msgs/Float64MultiArray; see ``exchange_block``).
-AXLES_BLOCK = '/vbi/axles/block'
-SURFACE_BLOCK = '/vbi/surface/block'
-#: Midspan responses of deck and slabs from the bridge (JointState: w, dw/dt, moment).
-MIDSPAN = '/vbi/midspan'
-#: Blocks of consecutive coupled steps from the bridge, the monitor's input
-#: (std_msgs/Float64MultiArray: midspans, axle positions, contact forces; see ``step_block``).
-STEPS = '/vbi/steps'
-#: Running 1+IM of the current crossing from the monitor (std_msgs/Float64).
-IMPACT = '/vbi/impact_factor'
-#: 1+IM of each finished crossing from the monitor (std_msgs/Float64).
-IMPACT_CROSSING = '/vbi/impact_factor/crossing'
-#: Each finished crossing from the monitor (std_msgs/String: one JSON object).
-CROSSINGS = '/vbi/crossings'
-#: Vehicles of a traffic stream as they take a slot, from the truck nodes (std_msgs/String JSON).
-TRAFFIC_VEHICLES = '/vbi/traffic/vehicles'
-#: Static axle loads of a traffic stream's slots from the truck nodes, for the monitor
-#: (JointState as on ``/vbi/axles/next``, effort: load N): the announcements at the steps where
-#: a load changes, and at least every :data:`LOADS_EVERY` steps (no change up to the stamp).
-TRAFFIC_LOADS = '/vbi/traffic/loads'
-LOADS_EVERY = 100
-#: Default live traffic source: one vehicle record per message (std_msgs/String, a CSV line).
-TRAFFIC_RECORDS = '/vbi/traffic/records'
-CLOCK = '/clock'
-DIAGNOSTICS = '/diagnostics'
-
-
-def shape_topic(structure: str) -> str:
-    """Deflected-shape topic of ``'deck'``, ``'slab1'`` or ``'slab2'`` (PolygonStamped)."""
-    return f'/vbi/{structure}/shape'
-
-
-def truck_state_topic(vehicle: str) -> str:
-    """Sprung-mass state topic of one vehicle (JointState: body z, dz/dt, d2z/dt2)."""
-    return f'/vbi/trucks/{vehicle}/state'
-
-
 # --- QoS ---------------------------------------------------------------------------------------
-#: Per-step topics that the monitor or a recorder reads (``/vbi/axles``, ``/vbi/axles/next``,
-#: ``/vbi/midspan``, ``/clock``): reliable, volatile, keep all.  Nothing is lost: a reader that
-#: lags (the monitor, a recorder) holds the writer back once the writer's history is full (flow
-#: control), which keeps a lockstep run complete and deterministic.  See :func:`publish`.
-STEP_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=1,
-                      reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.VOLATILE)
-#: The bridge's answer to the trucks (``/vbi/surface``): reliable, volatile, keep last 1000.
-#: The protocol never has more than two samples in flight per truck, so nothing is overwritten
-#: while a reader lives (a recorder may lose the oldest if it lags by more than 1000 steps); a
-#: killed truck node (whose reader stays matched until its lease expires) cannot hold the
-#: bridge back.
-EXCHANGE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
-                          reliability=ReliabilityPolicy.RELIABLE,
-                          durability=DurabilityPolicy.VOLATILE)
-#: Decimated topics (shapes, vehicle states, 1+IM): reliable, volatile, keep last 10.
-SLOW_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                      reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.VOLATILE)
-#: /diagnostics: reliable, keep last 100 (bursts of events).
-DIAG_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
-                      reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.VOLATILE)
-#: /diagnostics read as a sign of life (the bridge, of the truck nodes): best effort, so that a
-#: sample being repaired does not hold back the later ones (a reliable reader delivers in order).
-ALIVE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
-                       reliability=ReliabilityPolicy.BEST_EFFORT,
-                       durability=DurabilityPolicy.VOLATILE)
-#: /clock: reliable keep all like the other per-step topics, so that a recording holds every
-#: step; ROS 2 time sources subscribe best effort, which matches a reliable offer and never
-#: holds the bridge back.
-CLOCK_QOS = STEP_QOS
+_HISTORY = {'keep_last': HistoryPolicy.KEEP_LAST, 'keep_all': HistoryPolicy.KEEP_ALL}
+_RELIABILITY = {'reliable': ReliabilityPolicy.RELIABLE,
+                'best_effort': ReliabilityPolicy.BEST_EFFORT}
+_DURABILITY = {'volatile': DurabilityPolicy.VOLATILE,
+               'transient_local': DurabilityPolicy.TRANSIENT_LOCAL}
 
-#: Frame of the road coordinate x (m along the corridor, z up).
-FRAME = 'road'
+
+def rclpy_qos(spec: QosSpec) -> QoSProfile:
+    """Return the rclpy profile of a :class:`~vbi_twin.topics.QosSpec` (its four policies)."""
+    return QoSProfile(history=_HISTORY[spec.history], depth=spec.depth,
+                      reliability=_RELIABILITY[spec.reliability],
+                      durability=_DURABILITY[spec.durability])
+
+
+#: The profiles of :mod:`vbi_twin.topics` (what each one is for is documented there).
+STEP_QOS = rclpy_qos(STEP_SPEC)
+EXCHANGE_QOS = rclpy_qos(EXCHANGE_SPEC)
+SLOW_QOS = rclpy_qos(SLOW_SPEC)
+DIAG_QOS = rclpy_qos(DIAG_SPEC)
+ALIVE_QOS = rclpy_qos(ALIVE_SPEC)
+CLOCK_QOS = rclpy_qos(CLOCK_SPEC)
 
 
 #: Called with a progress line while :func:`publish` waits for a lagging reader (the node's
@@ -163,17 +114,6 @@ def wait_for_acks(pubs: Sequence[Any], timeout: float) -> bool:
             hook(f'waiting for the readers of {", ".join(p.topic_name for p in left)} to '
                  'acknowledge the last samples')
     return not left
-
-
-# --- rejection reasons (counters on /diagnostics) ----------------------------------------------
-NON_FINITE = 'non_finite'
-NEGATIVE_LOAD = 'negative_load'
-UNKNOWN_TRUCK = 'unknown_truck'
-OUT_OF_ORDER = 'out_of_order'
-MALFORMED = 'malformed'
-DROPPED_TRUCK = 'dropped_truck'
-REJECT_REASONS = (NON_FINITE, NEGATIVE_LOAD, UNKNOWN_TRUCK, OUT_OF_ORDER, MALFORMED,
-                  DROPPED_TRUCK)
 
 
 class Rejected(Exception):
@@ -305,120 +245,10 @@ class AxleIndex:
         return self._cache[key]
 
 
-# --- JointState on the wire -------------------------------------------------------------------
-# The per-step topics carry sensor_msgs/JointState.  On the hot paths the nodes encode and decode
-# its CDR bytes themselves (raw publishers and subscriptions): converting rclpy message objects
-# costs more than the rest of a step.  The bytes are those rclpy/Fast CDR produce (little-endian
-# CDR, encapsulation 0x0001; alignment relative to the byte after the 4-byte encapsulation), so
-# any ROS 2 tool reads them as ordinary JointState messages.
-
-_ENCAP = b'\x00\x01\x00\x00'
-_U32 = struct.Struct('<I')
-_STAMP = struct.Struct('<iI')
-
-
-def _stamp_bytes(k: int, dt: float) -> bytes:
-    """CDR of the stamp of step ``k`` (int32 sec, uint32 nanosec), as :func:`step_stamp`."""
-    ns = int(round(k * dt * 1e9))
-    return _STAMP.pack(ns // 1_000_000_000, ns % 1_000_000_000)
-
-
-def _cdr_string(text: str, offset: int) -> Tuple[bytes, int]:
-    """CDR of a string starting at ``offset`` (payload-relative): padding, length, bytes, NUL."""
-    data = text.encode('utf-8') + b'\x00'
-    pad = (-offset) % 4
-    return b'\x00' * pad + _U32.pack(len(data)) + data, offset + pad + 4 + len(data)
-
-
-class JointStateLayout:
+# --- CDR on the wire (vbi_twin.cdr) ------------------------------------------------------------
+class JointStateReader(cdr.JointStateReader):
     """
-    The byte layout of JointState messages with one name list (and frame id).
-
-    Everything but the stamp and the float64 arrays is fixed for a name list, so it is built
-    once; :meth:`encode` then only packs the stamp and copies the arrays.
-    """
-
-    def __init__(self, names: Sequence[str], frame_id: str = FRAME) -> None:
-        self.names = tuple(names)
-        self.n = len(self.names)
-        parts = []
-        off = 8                                   # after the stamp (int32 sec, uint32 nanosec)
-        blob, off = _cdr_string(frame_id, off)
-        parts.append(blob)
-        pad = (-off) % 4
-        parts.append(b'\x00' * pad + _U32.pack(self.n))
-        off += pad + 4
-        for name in self.names:
-            blob, off = _cdr_string(name, off)
-            parts.append(blob)
-        #: frame id and names, as they follow the stamp
-        self.head = b''.join(parts)
-        self.end_head = off
-        # offsets of the three sequences when all have n values, or are empty
-        self._tails: Dict[Tuple[bool, bool, bool], tuple] = {}
-
-    def _tail(self, present: Tuple[bool, bool, bool]) -> tuple:
-        """Padding/count prefixes and the offset of each array, for fields present or empty."""
-        hit = self._tails.get(present)
-        if hit is not None:
-            return hit
-        off = self.end_head
-        prefixes, offsets = [], []
-        for full in present:
-            pad = (-off) % 4
-            count = self.n if full else 0
-            pre = b'\x00' * pad + _U32.pack(count)
-            off += pad + 4
-            if count:
-                pad8 = (-off) % 8
-                pre += b'\x00' * pad8
-                off += pad8
-                offsets.append(off)
-                off += 8 * count
-            else:
-                offsets.append(-1)
-            prefixes.append(pre)
-        hit = self._tails[present] = (tuple(prefixes), tuple(offsets), off)
-        return hit
-
-    def encode(self, k: int, dt: float, position: Optional[np.ndarray] = None,
-               velocity: Optional[np.ndarray] = None,
-               effort: Optional[np.ndarray] = None) -> bytes:
-        """CDR bytes of the message stamped with step ``k`` (fields None are empty)."""
-        fields = (position, velocity, effort)
-        prefixes, _, _ = self._tail(tuple(f is not None for f in fields))
-        parts = [_ENCAP, _stamp_bytes(k, dt), self.head]
-        for pre, values in zip(prefixes, fields):
-            parts.append(pre)
-            if values is not None:
-                arr = np.ascontiguousarray(values, dtype='<f8')
-                if arr.shape != (self.n,):
-                    raise ValueError(f'{arr.shape[0]} values for {self.n} names')
-                parts.append(arr.tobytes())
-        return b''.join(parts)
-
-
-class Decoded:
-    """
-    A JointState read from its CDR bytes.
-
-    Attributes
-    ----------
-    sec, nanosec : int
-        Stamp.
-    name : tuple of str
-        Names.
-    position, velocity, effort : ndarray
-        Float64 arrays (views into the bytes; empty when the field is empty).
-
-    """
-
-    __slots__ = ('sec', 'nanosec', 'name', 'position', 'velocity', 'effort')
-
-
-class JointStateReader:
-    """
-    Decode JointState CDR bytes; the name lists seen are cached (they rarely change).
+    Decode JointState CDR bytes (:class:`vbi_twin.cdr.JointStateReader`) for a node.
 
     Raises
     ------
@@ -427,76 +257,9 @@ class JointStateReader:
 
     """
 
-    def __init__(self) -> None:
-        self._layouts: List[JointStateLayout] = []
-
-    def _layout(self, raw: bytes) -> Tuple[tuple, int]:
-        """Names and the (absolute) offset after them: from the cache or by parsing."""
-        for lay in self._layouts:
-            if raw.startswith(lay.head, 12):
-                return lay.names, 4 + lay.end_head
-        names, frame, end = self._parse_head(raw)
-        lay = JointStateLayout(names, frame)
-        if raw.startswith(lay.head, 12):
-            # our own (zero-padded) encoding: remember it; other writers' padding bytes are
-            # arbitrary, so their messages are parsed each time
-            if len(self._layouts) > 16:
-                self._layouts.pop(0)
-            self._layouts.append(lay)
-        return names, end
-
-    @staticmethod
-    def _parse_head(raw: bytes) -> Tuple[tuple, str, int]:
-        def string(off: int) -> Tuple[str, int]:
-            off += (-(off - 4)) % 4
-            (size,) = _U32.unpack_from(raw, off)
-            if off + 4 + size > len(raw):
-                raise Rejected(MALFORMED, 'bad string in JointState bytes')
-            if size == 0:
-                return '', off + 4
-            return raw[off + 4:off + 3 + size].decode('utf-8', 'replace'), off + 4 + size
-        try:
-            frame, off = string(12)
-            off += (-(off - 4)) % 4
-            (count,) = _U32.unpack_from(raw, off)
-            off += 4
-            if count > len(raw):
-                raise Rejected(MALFORMED, 'bad name count in JointState bytes')
-            names = []
-            for _ in range(count):
-                name, off = string(off)
-                names.append(name)
-        except struct.error:
-            raise Rejected(MALFORMED, 'truncated JointState bytes') from None
-        return tuple(names), frame, off
-
-    def decode(self, raw: bytes) -> Decoded:
-        """Read a JointState's stamp, names and arrays."""
-        if len(raw) < 24 or raw[:2] != b'\x00\x01':
-            raise Rejected(MALFORMED, 'not little-endian CDR JointState bytes')
-        names, off = self._layout(raw)
-        out = Decoded()
-        out.sec, out.nanosec = _STAMP.unpack_from(raw, 4)
-        out.name = names
-        arrays = []
-        try:
-            for _ in range(3):
-                off += (-(off - 4)) % 4
-                (count,) = _U32.unpack_from(raw, off)
-                off += 4
-                if count:
-                    off += (-(off - 4)) % 8
-                    arrays.append(np.frombuffer(raw, dtype='<f8', count=count, offset=off))
-                    off += 8 * count
-                else:
-                    arrays.append(_EMPTY)
-        except (struct.error, ValueError):
-            raise Rejected(MALFORMED, 'truncated JointState bytes') from None
-        out.position, out.velocity, out.effort = arrays
-        return out
-
-
-_EMPTY = np.zeros(0)
+    def error(self, detail: str) -> Exception:
+        """Return the rejection of bad bytes."""
+        return Rejected(MALFORMED, detail)
 
 
 # --- message builders --------------------------------------------------------------------------
@@ -514,41 +277,6 @@ def joint_state(stamp: Time, names: List[str], position: Optional[np.ndarray] = 
         msg.velocity = as_array(velocity)
     if effort is not None:
         msg.effort = as_array(effort)
-    return msg
-
-
-class PolygonLayout:
-    """
-    The byte layout of the deflected-shape PolygonStamped of one structure (fixed x).
-
-    Points ``(x, 0, w)`` as float32, the frame :data:`FRAME`; :meth:`encode` packs the stamp
-    and the displacements (the bytes rclpy gives :func:`polygon`'s message).
-    """
-
-    def __init__(self, x: np.ndarray, frame_id: str = FRAME) -> None:
-        blob, off = _cdr_string(frame_id, 8)
-        self.n = len(x)
-        self.head = blob + b'\x00' * ((-off) % 4) + _U32.pack(self.n)
-        self.pts = np.zeros((self.n, 3), dtype='<f4')
-        self.pts[:, 0] = x
-
-    def encode(self, k: int, dt: float, w: np.ndarray) -> bytes:
-        """CDR bytes of the shape ``w`` (m, up +) at step ``k``."""
-        self.pts[:, 2] = w
-        return b''.join((_ENCAP, _stamp_bytes(k, dt), self.head, self.pts.tobytes()))
-
-
-def clock_bytes(k: int, dt: float) -> bytes:
-    """CDR bytes of the rosgraph_msgs/Clock of step ``k``."""
-    return _ENCAP + _stamp_bytes(k, dt)
-
-
-def polygon(stamp: Time, x: np.ndarray, w: np.ndarray) -> PolygonStamped:
-    """Deflected shape as a polygon in the road frame: point (x, 0, w), m (float32 fields)."""
-    msg = PolygonStamped()
-    msg.header.stamp = stamp
-    msg.header.frame_id = FRAME
-    msg.polygon.points = [Point32(x=float(a), y=0.0, z=float(b)) for a, b in zip(x, w)]
     return msg
 
 
