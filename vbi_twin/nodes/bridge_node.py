@@ -103,7 +103,7 @@ class BridgeNode(TwinNode):
         Setting('wait_for_subscribers', 0, 'number of /vbi/steps subscribers (the monitor) to '
                 'wait for before step 0 (at most start_timeout)', integer(0, 1000)),
         Setting('wait_for_midspan', 0, 'number of /vbi/midspan subscribers to wait for before '
-                'step 0 besides the recorders (a monitor that passes it to its sinks)',
+                'step 0 besides the recorders',
                 integer(0, 1000)),
         Setting('wait_for_recorders', 0, 'number of recorders (reading /vbi/midspan and /clock) '
                 'to wait for before step 0, on top of wait_for_subscribers', integer(0, 1000)),

@@ -5,7 +5,7 @@ It reads, in blocks of consecutive steps from the bridge (``/vbi/steps``,
 :mod:`vbi_twin.nodes.step_block`), the deck midspan response with the axle positions and
 contact forces that produced it, and evaluates the quasi-static midspan deflection and moment
 of the same deck model under the static axle loads at the same positions (influence vectors of
-:func:`vbi_twin.core.impact.influence_vectors`).  It does not read the per-step topics
+:func:`vbi_twin.core.responses.influence_vectors`).  It does not read the per-step topics
 (``/vbi/midspan``, ``/vbi/axles``); recording is the recorder node's
 (:mod:`vbi_twin.nodes.recorder_node`).
 
@@ -233,7 +233,7 @@ class MonitorNode(TwinNode):
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         self._drain()
         for st in msg.status:
-            if st.hardware_id != 'vbi_twin/bridge':
+            if st.hardware_id != m.BRIDGE_ID:
                 continue
             values = m.status_values(st)
             self.bridge_values = values

@@ -61,8 +61,8 @@ class TruckNode(TwinNode):
                 'vehicles of vehicles.names)', names),
         Setting('state_period', 0.01, 'sim s between /vbi/trucks/<name>/state messages '
                 '(0: every step, negative: none)', number()),
-        Setting('wait_for_subscribers', 1, 'number of /vbi/axles subscribers (the bridge, and '
-                'a monitor that passes it to its sinks) to wait for before registering',
+        Setting('wait_for_subscribers', 1, 'number of /vbi/axles subscribers (the bridge) to '
+                'wait for before registering',
                 integer(0, 1000)),
         Setting('wait_for_monitor', 0, 'number of monitors to wait for on the traffic topics '
                 '(/vbi/traffic/vehicles and /vbi/traffic/loads) before registering',
@@ -387,7 +387,7 @@ class TruckNode(TwinNode):
             fs = np.concatenate((fs, np.full((nxt, n), np.nan)))
         m.publish(self.pub_block, eb.encode_axles(k0, self.axle_idx, xs, xds, fs, ks),
                   self.get_logger())
-        # the per-step topics, for recorders (and a monitor that passes them to its sinks)
+        # the per-step topics, for recorders
         if self.pub_axles.get_subscription_count():
             for j in range(ks):
                 m.publish(self.pub_axles, self.lay.encode(k0 + j, self.dt, xs[j], xds[j],
