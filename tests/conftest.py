@@ -75,6 +75,8 @@ INTEGRATION_TESTS = frozenset({
     'test_simulation.py::test_pure_python_kernels_match_compiled',
     # a process pool of two workers, each loading the kernels
     'test_study.py::test_serial_and_process_pool_give_identical_csvs',
+    # a second interpreter that compiles every kernel into an empty numba cache
+    'test_config_faults.py::test_first_crossing_reports_compilation_apart',
 })
 
 
