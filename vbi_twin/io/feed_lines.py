@@ -185,32 +185,28 @@ def data_lines(source: Source, stats: FeedStats) -> Iterator[Tuple[int, str]]:
 MAX_NUMBER = 30
 
 
-def parse_float(text: str, name: str) -> float:
-    """Parse a number field (blank: ``missing``, not a number: ``format``)."""
+def _parse_number(text: str, name: str, conv: type, what: str) -> float:
+    """Parse a field with ``conv`` (blank: ``missing``, not ``what``: ``format``)."""
     text = text.strip()
     if not text:
         raise RecordError('missing', f'{name} is blank')
     if len(text) > MAX_NUMBER:
-        raise RecordError('format', f'{name} = {_short(text)} is not a number of at most '
+        raise RecordError('format', f'{name} = {_short(text)} is not {what} of at most '
                                     f'{MAX_NUMBER} characters')
     try:
-        return float(text)
+        return conv(text)
     except ValueError:
-        raise RecordError('format', f'{name} = {_short(text)} is not a number') from None
+        raise RecordError('format', f'{name} = {_short(text)} is not {what}') from None
+
+
+def parse_float(text: str, name: str) -> float:
+    """Parse a number field (blank: ``missing``, not a number: ``format``)."""
+    return _parse_number(text, name, float, 'a number')
 
 
 def parse_int(text: str, name: str) -> int:
     """Parse an integer field (blank: ``missing``, not an integer: ``format``)."""
-    text = text.strip()
-    if not text:
-        raise RecordError('missing', f'{name} is blank')
-    if len(text) > MAX_NUMBER:
-        raise RecordError('format', f'{name} = {_short(text)} is not an integer of at most '
-                                    f'{MAX_NUMBER} characters')
-    try:
-        return int(text)
-    except ValueError:
-        raise RecordError('format', f'{name} = {_short(text)} is not an integer') from None
+    return _parse_number(text, name, int, 'an integer')
 
 
 def parse_float_list(text: str, name: str) -> Tuple[float, ...]:
