@@ -47,8 +47,21 @@ TRAFFIC_LOADS = '/vbi/traffic/loads'
 LOADS_EVERY = 100
 #: Default live traffic source: one vehicle record per message (std_msgs/String, a CSV line).
 TRAFFIC_RECORDS = '/vbi/traffic/records'
+#: State of the run from the bridge (diagnostic_msgs/DiagnosticStatus, transient local: a late
+#: reader gets the last one).  ``values``: ``state`` (one of :data:`RUN_STATES`), ``step``,
+#: ``steps_total``, ``dropped/<vehicle>`` (last step whose forces were applied),
+#: ``rejected/<reason>`` counts.  Published at every change of state, at every drop and
+#: periodically; the control channel of the run (``/diagnostics`` is for people and tools).
+BRIDGE_STATUS = '/vbi/bridge/status'
+#: Sign of life of the truck nodes (diagnostic_msgs/DiagnosticStatus, best effort).
+#: ``values``: ``vehicles`` (comma-separated names), ``step``, ``registered``, ``dropped``,
+#: ``held_back`` (``true`` while a lagging reader flow-controls the node).
+TRUCK_STATUS = '/vbi/trucks/status'
 CLOCK = '/clock'
 DIAGNOSTICS = '/diagnostics'
+
+#: States of a run on :data:`BRIDGE_STATUS`; the last two end it.
+RUN_STATES = ('registering', 'running', 'finished', 'failed')
 
 #: Frame of the road coordinate x (m along the corridor, z up).
 FRAME = 'road'
@@ -84,6 +97,8 @@ TYPES: Dict[str, str] = {
     TRAFFIC_LOADS: 'sensor_msgs/msg/JointState',
     TRAFFIC_RECORDS: 'std_msgs/msg/String',
     CLOCK: 'rosgraph_msgs/msg/Clock',
+    BRIDGE_STATUS: 'diagnostic_msgs/msg/DiagnosticStatus',
+    TRUCK_STATUS: 'diagnostic_msgs/msg/DiagnosticStatus',
     DIAGNOSTICS: 'diagnostic_msgs/msg/DiagnosticArray',
 }
 SHAPE_TYPE = 'geometry_msgs/msg/PolygonStamped'
@@ -147,6 +162,12 @@ ALIVE_QOS = QosSpec('keep_last', 100, 'best_effort')
 #: /clock: like the other per-step topics (a recording holds every step); ROS 2 time sources
 #: subscribe best effort, which matches a reliable offer and never holds the bridge back.
 CLOCK_QOS = STEP_QOS
+#: Latched results and state (:data:`BRIDGE_STATUS`, the finished crossings): reliable,
+#: transient local, keep last 1 (a reader that starts late gets the last sample).
+LATCHED_QOS = QosSpec('keep_last', 1, 'reliable', 'transient_local')
+#: Liveness (:data:`TRUCK_STATUS`): best effort, so that a sample being repaired does not hold
+#: back the later ones.
+LIVENESS_QOS = QosSpec('keep_last', 100, 'best_effort')
 
 #: The QoS each fixed topic is offered with by the nodes that publish it.
 OFFERED_QOS: Dict[str, QosSpec] = {
@@ -164,6 +185,8 @@ OFFERED_QOS: Dict[str, QosSpec] = {
     TRAFFIC_VEHICLES: STEP_QOS,
     TRAFFIC_LOADS: STEP_QOS,
     CLOCK: CLOCK_QOS,
+    BRIDGE_STATUS: LATCHED_QOS,
+    TRUCK_STATUS: LIVENESS_QOS,
     DIAGNOSTICS: DIAG_QOS,
 }
 #: QoS of the shape and vehicle-state topics (decimated).

@@ -33,13 +33,14 @@ from vbi_twin import cdr
 from vbi_twin.cdr import clock_bytes, Decoded, JointStateLayout, PolygonLayout  # noqa: F401
 from vbi_twin.core.vehicles import Fleet
 from vbi_twin.topics import (  # noqa: F401 - re-exported for the nodes
-    ALIVE_QOS as ALIVE_SPEC, AXLES, AXLES_BLOCK, AXLES_NEXT, BRIDGE_ID, CLOCK,
+    ALIVE_QOS as ALIVE_SPEC, AXLES, AXLES_BLOCK, AXLES_NEXT, BRIDGE_ID, BRIDGE_STATUS, CLOCK,
     CLOCK_QOS as CLOCK_SPEC, CROSSINGS, DIAG_QOS as DIAG_SPEC, DIAGNOSTICS, DROPPED_TRUCK,
     EXCHANGE_QOS as EXCHANGE_SPEC, FRAME, IMPACT, IMPACT_CROSSING, LOADS_EVERY, MALFORMED,
     MIDSPAN, MONITOR_ID, NEGATIVE_LOAD, NON_FINITE, OUT_OF_ORDER, QosSpec, REJECT_REASONS,
     shape_topic, SLOW_QOS as SLOW_SPEC, STEP_QOS as STEP_SPEC, STEPS, SURFACE, SURFACE_BLOCK,
     SURFACE_SLOPE, TRAFFIC_LOADS, TRAFFIC_RECORDS, TRAFFIC_VEHICLES, TRUCK_ID,
-    truck_state_topic, UNKNOWN_TRUCK)
+    truck_state_topic, TRUCK_STATUS, UNKNOWN_TRUCK)
+from vbi_twin.topics import LATCHED_QOS as LATCHED_SPEC, LIVENESS_QOS as LIVENESS_SPEC
 
 RCLError = rclpy_implementation.RCLError
 
@@ -65,6 +66,8 @@ SLOW_QOS = rclpy_qos(SLOW_SPEC)
 DIAG_QOS = rclpy_qos(DIAG_SPEC)
 ALIVE_QOS = rclpy_qos(ALIVE_SPEC)
 CLOCK_QOS = rclpy_qos(CLOCK_SPEC)
+LATCHED_QOS = rclpy_qos(LATCHED_SPEC)
+LIVENESS_QOS = rclpy_qos(LIVENESS_SPEC)
 
 
 #: Called with a progress line while :func:`publish` waits for a lagging reader (the node's
