@@ -543,11 +543,16 @@ class VehicleSchedule:
     """
     When the vehicles of a time-ordered stream enter and leave a :class:`DynamicFleet`.
 
-    A vehicle enters at step ``max(0, floor(entry_time / dt) - 1)`` (before it starts to move;
+    A vehicle is due at step ``max(0, floor(entry_time / dt) - 1)`` (before it starts to move;
     standing on rigid ground it changes nothing) and leaves from the first step after its last
-    axle has passed the corridor end.  Call :meth:`admit` and :meth:`depart` with the current
-    step before advancing the fleet from it; the next steps at which something happens are
-    :attr:`next_arrival` and :attr:`next_departure`.
+    axle has passed the corridor end.  With blocks of ``block_steps`` steps (the block
+    coupling, one exchange per block) the fleet changes only at block boundaries, the steps
+    ``k`` with ``k % block_steps == 0``: a vehicle enters at the last boundary at or before the
+    step it is due (still standing) and leaves at the first boundary at or after its departure
+    step (past the corridor), so the results do not depend on ``block_steps`` through the
+    admissions.  Call :meth:`admit` and :meth:`depart` with the current step before advancing
+    the fleet from it; the next steps at which something happens are :attr:`next_arrival` and
+    :attr:`next_departure`.
 
     Parameters
     ----------
@@ -561,6 +566,8 @@ class VehicleSchedule:
         Time step (s).
     deck : (float, float)
         Road coordinates (m) of the deck ends.
+    block_steps : int, optional
+        Steps per block (1: the fleet may change at every step).
 
     Attributes
     ----------
@@ -572,7 +579,10 @@ class VehicleSchedule:
     """
 
     def __init__(self, vehicles: Iterable[VehicleConfig], fleet: DynamicFleet, dt: float,
-                 deck: Tuple[float, float]) -> None:
+                 deck: Tuple[float, float], block_steps: int = 1) -> None:
+        if block_steps < 1:
+            raise ValueError(f'block_steps = {block_steps}, expected >= 1')
+        self.block_steps = int(block_steps)
         self._source = iter(vehicles)
         self.fleet = fleet
         self.dt = dt
@@ -587,12 +597,15 @@ class VehicleSchedule:
     def next_arrival(self) -> Optional[int]:
         """Step at which the next vehicle enters, None when the stream has ended."""
         nxt = self._peek()
-        return None if nxt is None else nxt[0]
+        return None if nxt is None else nxt[0] // self.block_steps * self.block_steps
 
     @property
     def next_departure(self) -> Optional[int]:
         """Step from which the next present vehicle leaves, None when none is present."""
-        return min(a.k_depart for a in self.present) if self.present else None
+        if not self.present:
+            return None
+        kb = self.block_steps
+        return -(-min(a.k_depart for a in self.present) // kb) * kb
 
     @property
     def exhausted(self) -> bool:
@@ -621,10 +634,13 @@ class VehicleSchedule:
         return None
 
     def admit(self, k: int) -> List[Arrival]:
-        """Add to the fleet every vehicle due at step ``k``; return them."""
-        out = []
+        """Add to the fleet every vehicle due at step ``k`` (or in the block it starts)."""
+        out: List[Arrival] = []
+        kb = self.block_steps
+        if k % kb:
+            return out
         nxt = self._peek()
-        while nxt is not None and nxt[0] <= k:
+        while nxt is not None and nxt[0] <= k + kb - 1:
             self._next = None
             a = self._admit(nxt[1], k)
             if a is not None:
@@ -678,6 +694,8 @@ class VehicleSchedule:
 
     def depart(self, k: int) -> List[str]:
         """Remove from the fleet every vehicle whose departure step is ``k`` or earlier."""
+        if k % self.block_steps:
+            return []
         gone = [i for i, a in enumerate(self.present) if a.k_depart <= k]
         if not gone:
             return []
