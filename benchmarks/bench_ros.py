@@ -19,7 +19,11 @@ round trip between two processes, whose inverse (with 1 ms steps) is the fastest
 run could go on this machine at that moment; each case prints its round trip as a multiple of
 that floor.  Timings depend on the machine and on what else runs on it: the load average is
 printed.
-Usage: ``python benchmarks/bench_ros.py [--repeat N] [--quick] [--json FILE]``.
+With ``--against REF`` every launched case also runs on the code of the git revision ``REF``
+(checked out in a temporary worktree, run from the same virtual environment), the runs of the
+two alternating, and prints both figures with their ratio: a before/after comparison in one
+run, on the same machine load.
+Usage: ``python benchmarks/bench_ros.py [--repeat N] [--quick] [--json FILE] [--against REF]``.
 """
 
 import argparse
@@ -71,9 +75,17 @@ def on_corridor(cfg: VbiConfig) -> int:
     return best
 
 
-def launch(args: list, domain: int) -> dict:
-    """Run ``vbi-twin launch --json`` and return its result (raises on failure)."""
+def launch(args: list, domain: int, tree: str = '') -> dict:
+    """
+    Run ``vbi-twin launch --json`` and return its result (raises on failure).
+
+    ``tree``: run the code of this source tree instead of the installed one (its first
+    directory on PYTHONPATH, its own numba cache).
+    """
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    if tree:
+        env['PYTHONPATH'] = tree
+        env['NUMBA_CACHE_DIR'] = str(Path(tree) / '.numba_cache')
     cmd = [sys.executable, '-m', 'vbi_twin.cli', 'launch', '--json', '--quiet',
            '--log-level', 'warn', '--domain-id', str(domain), *args]
     proc = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=600,
@@ -129,7 +141,37 @@ def main() -> int:
     ap.add_argument('--quick', action='store_true', help='one run each, fewer speeds')
     ap.add_argument('--json', metavar='FILE', help='also write the figures as JSON')
     ap.add_argument('--domain-id', type=int, default=100 + os.getpid() % 100)
+    ap.add_argument('--against', metavar='REF', help='also run every launched case on the '
+                    'code of this git revision, alternating, and print the ratios')
     opts = ap.parse_args()
+    before = checkout(opts.against) if opts.against else ''
+    try:
+        return run_all(opts, before)
+    finally:
+        if before:
+            subprocess.run(['git', '-C', str(ROOT), 'worktree', 'remove', '--force', before],
+                           check=False, capture_output=True)
+
+
+def checkout(ref: str) -> str:
+    """Check ``ref`` out in a temporary git worktree; return its path."""
+    path = tempfile.mkdtemp(prefix='bench_ros_before_')
+    subprocess.run(['git', '-C', str(ROOT), 'worktree', 'add', '--detach', '--force', path, ref],
+                   check=True, capture_output=True)
+    return path
+
+
+def compare(after: list, before: list) -> str:
+    """`` [before: 3.10 x; after / before 1.02]``: the best realtime factors of both."""
+    if not before:
+        return ''
+    a = max(r['twin']['realtime_factor'] for r in after) if after else float('nan')
+    b = max(r['twin']['realtime_factor'] for r in before)
+    return f' [before: {b:.2f} x; after / before {a / b:.2f}]'
+
+
+def run_all(opts: argparse.Namespace, before: str) -> int:
+    """Run the benchmark (``before``: the tree of ``--against``, or '')."""
     repeat = 1 if opts.quick else max(opts.repeat, 1)
     out = {'load_average': os.getloadavg(), 'cpus': os.cpu_count()}
     print(f'load average {out["load_average"][0]:.2f} on {out["cpus"]} cpus')
@@ -172,12 +214,13 @@ def main() -> int:
     out['lockstep'] = {}
     case_cfg = load_config(CASE)
     for label, args, target, ref in cases:
-        runs = []
+        runs, runs_before = [], []
         for _ in range(repeat):
-            try:
-                runs.append(launch(args, opts.domain_id))
-            except RuntimeError as exc:
-                print(f'{label}: FAILED run: {exc}')
+            for tree, into in [('', runs)] + ([(before, runs_before)] if before else []):
+                try:
+                    into.append(launch(args, opts.domain_id, tree))
+                except RuntimeError as exc:
+                    print(f'{label}: FAILED run{" (before)" if tree else ""}: {exc}')
         if not runs:
             out['lockstep'][label] = {'failed': True}
             continue
@@ -193,8 +236,11 @@ def main() -> int:
               f'to simulate() {rel:.1e}; round trip / bare round trip '
               f'{tw["round_trip_ms"]["median"] / floor["median"]:.1f}; machine probe '
               f'{probe:.0f} x, load '
-              f'{os.getloadavg()[0]:.2f}; CPU per step {cpu_text(best)}')
+              f'{os.getloadavg()[0]:.2f}; CPU per step {cpu_text(best)}'
+              + compare(runs, runs_before))
         out['lockstep'][label] = {'realtime_factor': factors, 'target': target,
+                                  'realtime_factor_before': [
+                                      r['twin']['realtime_factor'] for r in runs_before],
                                   'round_trip_ms': tw['round_trip_ms'],
                                   'impact_factor': best['impact_factor'],
                                   'impact_factor_simulate': ref.impact_factor,
@@ -202,9 +248,10 @@ def main() -> int:
                                   'machine_probe': probe, 'load': os.getloadavg()[0],
                                   'cpu_ms_per_step': cpu_per_step(best)}
 
+    rt_args = ['--config', CASE, '--config', str(fleet), '--mode', 'realtime']
     try:
-        res = launch(['--config', CASE, '--config', str(fleet), '--mode', 'realtime'],
-                     opts.domain_id)
+        res = launch(rt_args, opts.domain_id)
+        res_before = launch(rt_args, opts.domain_id, before) if before else None
     except RuntimeError as exc:
         print(f'realtime, 20 trucks: FAILED: {exc}')
         return 1
@@ -222,6 +269,15 @@ def main() -> int:
           f'than one exchange period ({period:g} ms) [{"ok" if held else "MISSED"}: p99 '
           f'exchange lag below one exchange period]; machine probe {probe:.0f} x, load '
           f'{os.getloadavg()[0]:.2f}; CPU per step {cpu_text(res)}')
+    if res_before is not None:
+        tb = res_before['twin']
+        print(f'  before: round trip {fmt_q(tb["round_trip_ms"])}; exchange lag '
+              f'{fmt_q(tb["exchange_lag_ms"])}; {tb["late_steps"]} late steps; CPU per step '
+              f'{cpu_text(res_before)}')
+        out['realtime_20_before'] = {'round_trip_ms': tb['round_trip_ms'],
+                                     'exchange_lag_ms': tb['exchange_lag_ms'],
+                                     'late_steps': tb['late_steps'],
+                                     'cpu_ms_per_step': cpu_per_step(res_before)}
     out['realtime_20'] = {'realtime_factor': tw['realtime_factor'],
                           'exchange_lag_ms': tw['exchange_lag_ms'],
                           'steps_per_exchange': per,
