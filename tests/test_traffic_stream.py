@@ -167,7 +167,7 @@ def test_stop_early_late_vehicles_and_bad_options(caplog):
     cfg = _cfg()
     stream = TrafficStream(cfg, [_hl93(0.0, 'a'), _hl93(0.5, 'b'), _hl93(0.2, 'late')],
                            t_end=1.2)
-    with caplog.at_level(logging.WARNING, logger='vbi_twin.core.stream'):
+    with caplog.at_level(logging.WARNING, logger='vbi_twin.core.vehicle_schedule'):
         out = list(stream)
     assert len(out) == 1 and not out[0].complete and out[0].vehicles == ('a', 'b')
     assert stream.stats.late == 1 and 'late' in caplog.text

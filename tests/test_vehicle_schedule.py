@@ -6,7 +6,7 @@ import pytest
 
 from vbi_twin.core.config import VehicleConfig
 from vbi_twin.core.model import build_model
-from vbi_twin.core.stream import DynamicFleet, VehicleSchedule
+from vbi_twin.core.vehicle_schedule import DynamicFleet, VehicleSchedule
 
 from tests.test_traffic_stream import _cfg
 
