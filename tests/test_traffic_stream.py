@@ -142,8 +142,9 @@ def test_departure_time_is_when_the_last_axle_leaves_the_corridor():
     assert c.t_deck_clear == pytest.approx(t_off)
 
 
-def test_engines_agree_on_a_feed():
-    cfg = _cfg()
+@pytest.mark.parametrize('coupling', ['staggered', 'block'])
+def test_engines_agree_on_a_feed(coupling):
+    cfg = _cfg(coupling=coupling, block_steps=7)
     vs = [_hl93(0.0, 'a'), _hl93(1.0, 'b', direction=-1, speed=22.0), _hl93(4.0, 'c')]
     a = list(TrafficStream(cfg, vs, engine='compiled'))
     b = list(TrafficStream(cfg, vs, engine='step'))
@@ -237,3 +238,52 @@ def test_cli_traffic_appends_a_csv_summary(tmp_path, capsys):
     stats = json.loads((tmp_path / 'traffic_stats.json').read_text())
     assert stats['crossings'] == first['crossings']
     assert cli.main(['traffic', str(tmp_path / 'none.csv')]) == 2
+
+
+@pytest.mark.parametrize('engine', ['compiled', 'step'])
+@pytest.mark.parametrize('block', [20, 7])
+def test_block_coupling_crossings_equal_simulate(block, engine):
+    """
+    With blocks of K steps the stream runs the blocks of one simulate() from step 0.
+
+    The entries are off the block boundaries, the overlapping pair makes rebuilds while a
+    vehicle is on the corridor, and short segments restart the compiled loop many times with
+    the held contact forces carried over.
+    """
+    cfg = _cfg(coupling='block', block_steps=block)
+    single = [_hl93(0.3705, 'a', speed=25.0)]
+    pair = [_hl93(0.1, 'a'), _hl93(0.7, 'b', direction=-1, speed=20.0)]
+    for vs, seg in ((single, 2000), (pair, 2000), (pair, 37)):
+        ref = _simulate(cfg, vs)
+        s = ref.summary()
+        stagger = _simulate(_cfg(), vs).impact_factor
+        assert abs(ref.impact_factor - stagger) > 1e-6 * stagger   # the blocks matter
+        stream = TrafficStream(cfg, vs, engine=engine, max_segment_steps=seg)
+        (c,) = list(stream)
+        assert c.vehicles == tuple(v.name for v in vs) and c.complete
+        assert c.impact_factor == pytest.approx(ref.impact_factor, rel=1e-9, abs=0)
+        assert c.impact_factor_moment == pytest.approx(ref.impact_factor_moment, rel=1e-9,
+                                                       abs=0)
+        assert c.deck_midspan_min_m == pytest.approx(s['deck_midspan_min_m'], rel=1e-9)
+        assert c.contact_force_min_N == pytest.approx(s['contact_force_min_N'], rel=1e-9)
+        assert stream.stats.admitted == stream.stats.departed == len(vs)
+        assert stream.iterations == pytest.approx(stream.stats.steps / block, abs=3)
+
+
+def test_block_coupling_fleet_changes_on_block_boundaries():
+    cfg = _cfg(coupling='block', block_steps=20)
+    vs = [_hl93(0.1, 'a'), _hl93(0.7, 'b', direction=-1, speed=20.0)]
+    stream = TrafficStream(cfg, vs, max_segment_steps=45)
+    starts = []
+    advance = stream._engine.advance
+
+    def watch(bridge, fleet, n):
+        starts.append((bridge.step_index, n, fleet.version))
+        return advance(bridge, fleet, n)
+    stream._engine.advance = watch
+    list(stream)
+    assert len(starts) > 10
+    assert all(k % 20 == 0 for k, _, _ in starts)
+    assert all(n % 20 == 0 for _, n, _ in starts[:-1])
+    assert max(n for _, n, _ in starts) == 60             # 45 rounded up to whole blocks
+    assert stream.stats.rebuilds == 4

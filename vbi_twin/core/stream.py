@@ -6,9 +6,10 @@ weigh-in-motion feed through :func:`vbi_twin.core.traffic.vehicles_from_records`
 corridor with the same kernels as :func:`vbi_twin.core.simulate.simulate`.  Only the vehicles
 currently present are in the model: a vehicle enters the model just before it starts moving
 (``entry_time``; until then it would stand still on rigid ground, which changes nothing) and
-leaves it once its last axle is past the corridor end.  Each time the set changes, the axle
-arrays are rebuilt with :func:`vbi_twin.core.vehicles.build_fleet` and the sprung-mass states
-of the vehicles that stay are carried over (:class:`DynamicFleet`); the structural state
+leaves it once its last axle is past the corridor end
+(:class:`~vbi_twin.core.vehicle_schedule.VehicleSchedule`).  Each time the set changes, the axle
+arrays are rebuilt and the sprung-mass states and contact forces of the vehicles that stay are
+carried over (:class:`~vbi_twin.core.vehicle_schedule.DynamicFleet`); the structural state
 (:class:`~vbi_twin.core.stepper.BridgeStepper`) runs on untouched.  Memory stays bounded: no
 history is kept beyond the current segment of at most ``max_segment_steps`` steps.
 
@@ -32,18 +33,26 @@ that reaches the deck during that free vibration joins the crossing.  Per crossi
   1+IM exceeds ``limit`` (default 1.33).
 
 A single vehicle alone reproduces :func:`~vbi_twin.core.simulate.simulate` of that vehicle
-(same window, same kernels; only the time origin of a segment differs, a round-off effect).
+with the same solver settings (same window, same kernels, same blocks).
 
-Engines
--------
-``'compiled'`` (default) runs each segment between events (an arrival, a departure, the end of
-a crossing window, or ``max_segment_steps``) with the compiled loop
-:func:`vbi_twin.core.kernels.run_steps` (the loop of
-:func:`~vbi_twin.core.simulate.simulate`, from the segment's global step index) over the fixed
-axle set of the segment; it honours ``solver.coupling``.  ``'step'`` drives
+Couplings and engines
+---------------------
+Every ``solver.coupling`` runs: ``'staggered'``, ``'iterated'`` and ``'block'`` (one exchange
+per ``K = solver.block_steps`` steps).  With the block coupling the fleet changes only at block
+boundaries (``k % K == 0``, :class:`~vbi_twin.core.vehicle_schedule.VehicleSchedule` with
+``block_steps = K``) and every segment but the last ends on one, so the blocks are those of one
+uninterrupted run from step 0, as in :func:`~vbi_twin.core.simulate.simulate`; the held contact
+forces are carried from segment to segment (:mod:`vbi_twin.core.stream_engines`).
+
+The stream runs segments between events (an arrival, a departure, the end of a crossing
+window, or ``max_segment_steps``; with blocks, rounded up to the next block boundary) over the
+fixed axle set of the segment.  The ``'compiled'`` engine (default) runs a segment in one
+compiled loop (:func:`vbi_twin.core.kernels.run_steps`, or
+:func:`~vbi_twin.core.kernels.run_block_steps` for the block coupling, from the segment's
+global step index); ``'step'`` makes one Python call per exchange through
 :class:`~vbi_twin.core.stepper.BridgeStepper` and :class:`~vbi_twin.core.stepper.FleetStepper`
-one step per Python call (the interface the ROS nodes use; staggered coupling only), which is
-several times slower.  Both give the same numbers to round-off.
+(the interface of the ROS nodes; staggered and block couplings), which is several times slower.
+Both give the same numbers to round-off.
 """
 
 from __future__ import annotations
@@ -63,6 +72,7 @@ from vbi_twin.core.guard import RESPONSE_RATIO, ResponseGuard, zero_damping_warn
 from vbi_twin.core.model import build_model, Model
 from vbi_twin.core.responses import influence_vectors
 from vbi_twin.core.stepper import BridgeStepper
+from vbi_twin.core.stream_engines import ENGINES, make_engine, Segment
 from vbi_twin.core.vehicle_schedule import (  # noqa: F401 (Arrival, deck_times: re-exported)
     Arrival, deck_times, DynamicFleet, VehicleSchedule)
 
@@ -443,7 +453,8 @@ class TrafficStream:
     limit : float
         1+IM above which a crossing is flagged.
     max_segment_steps : int
-        Longest segment (steps) integrated at once; bounds the memory of a segment.
+        Longest segment (steps) integrated at once, rounded up to a whole number of blocks;
+        bounds the memory of a segment.
     t_end : float, optional
         Stop at this time (s); open crossings are then yielded with ``complete=False``.
     model : Model, optional
@@ -460,7 +471,7 @@ class TrafficStream:
     Raises
     ------
     ConfigError
-        For an unknown engine, the step engine with iterated coupling, or block coupling.
+        For an unknown engine, or the step engine with the iterated coupling.
 
     Notes
     -----
@@ -476,14 +487,11 @@ class TrafficStream:
                  max_segment_steps: int = 2000, t_end: Optional[float] = None,
                  model: Optional[Model] = None,
                  response_ratio: float = RESPONSE_RATIO) -> None:
-        if engine not in ('compiled', 'step'):
+        if engine not in ENGINES:
             raise ConfigError('engine', engine, "'compiled' or 'step'")
-        if engine == 'step' and cfg.solver.coupling != 'staggered':
+        if engine == 'step' and cfg.solver.coupling == 'iterated':
             raise ConfigError('solver.coupling', cfg.solver.coupling,
-                              "'staggered' with the step engine")
-        if cfg.solver.coupling == 'block':
-            raise ConfigError('solver.coupling', cfg.solver.coupling,
-                              "'staggered' or 'iterated' for a traffic stream")
+                              "'staggered' or 'block' with the step engine")
         if not (isinstance(max_segment_steps, int) and max_segment_steps >= 1):
             raise ConfigError('max_segment_steps', max_segment_steps, 'an integer >= 1')
         if not (isinstance(limit, (int, float)) and math.isfinite(limit) and limit > 0):
@@ -494,6 +502,8 @@ class TrafficStream:
         self.cfg = cfg
         self.model = model or build_model(cfg)
         self.engine = engine
+        self._engine = make_engine(engine, self.model, cfg.solver)
+        self.block_steps = self._engine.block
         self.limit = float(limit)
         self.max_segment_steps = max_segment_steps
         self.dt = cfg.solver.dt
@@ -503,7 +513,8 @@ class TrafficStream:
         self.bridge = BridgeStepper(sm, self.model.profile)
         self.fleet = DynamicFleet(self.corridor_length, cfg.solver.gravity, sm.nm,
                                   self.model.profile)
-        self.schedule = VehicleSchedule(vehicles, self.fleet, self.dt, sm.span('deck'))
+        self.schedule = VehicleSchedule(vehicles, self.fleet, self.dt, sm.span('deck'),
+                                        self.block_steps)
         self.tracker = CrossingTracker(self.dt, cfg.solver.free_vibration, limit)
         self.static = QuasiStatic(self.model)
         self.guard = ResponseGuard(response_ratio)
@@ -512,7 +523,6 @@ class TrafficStream:
         if warning is not None:
             _LOG.warning('%s', warning)
             self.warnings.append(warning)
-        self._operators = self._recorders()
         self._counts = StreamStats()
         self.iterations = 0
 
@@ -525,75 +535,10 @@ class TrafficStream:
                        invalid=sc.invalid, crossings=self.tracker.crossings,
                        flagged=self.tracker.flagged, rebuilds=self.fleet.version)
 
-    def _recorders(self) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Deck-midspan deflection (row 0) and curvature left / right (rows 1, 2) operators."""
-        asm = self.model.structure.asm
-        xm = self.model.deck_mid
-        probes = np.array([(xm, 1, 0), (xm, -1, 2), (xm, 1, 2)], dtype=float)
-        return kernels.record_operators(asm.geo, asm.edofs, probes)
-
-    # -- integration --------------------------------------------------------------------------
-    def _advance_compiled(self, n: int) -> Tuple[np.ndarray, ...]:
-        sm = self.model.structure
-        asm, pa, sv = sm.asm, self.model.profile, self.cfg.solver
-        fl = self.fleet.fleet
-        b = self.bridge
-        k0 = b.step_index
-        nax = fl.n_axles
-        out_x = np.zeros((n, nax))
-        out_f = np.zeros((n, nax))
-        out_w = np.zeros(n)
-        out_m = np.zeros(n)
-        rec_n, rec_d, rec_w = self._operators
-        out_rec = np.zeros((n, 3))
-        done, iters = kernels.run_steps(
-            asm.geo, asm.edofs, pa.prof, pa.amp, pa.wn, pa.ph, pa.kinks, sm.m_kernel,
-            sm.c_kernel, sm.k_eff_kernel, sm.nm, np.ascontiguousarray(fl.veh),
-            np.ascontiguousarray(fl.kin), b.u, b.v, b.a, self.fleet.stepper.z, k0, n,
-            sv.coupling == 'iterated', sv.tolerance, sv.max_iterations, rec_n, rec_d, rec_w,
-            out_x, out_f, np.zeros((n, nax)), np.zeros((n, nax)), out_rec)
-        out_w[:] = out_rec[:, 0]
-        out_m[:] = 0.5 * self.model.deck_ei * (out_rec[:, 1] + out_rec[:, 2])
-        if done < n:
-            raise DivergenceError(f'the state became non-finite at t = {(k0 + done) * self.dt:.4f}'
-                                  ' s')
-        b.step_index += n
-        self.iterations += int(iters)
-        return out_x, out_f, out_w, out_m
-
-    def _advance_step(self, n: int) -> Tuple[np.ndarray, ...]:
-        b = self.bridge
-        fs = self.fleet.stepper
-        nax = self.fleet.fleet.n_axles
-        xs = np.empty((n, nax))
-        fs_out = np.empty((n, nax))
-        w = np.empty(n)
-        m = np.empty(n)
-        rec_n, rec_d, rec_w = self._operators
-        w_d, w_w = rec_d[0, :rec_n[0]], rec_w[0, :rec_n[0]]
-        l_d, l_w = rec_d[1, :rec_n[1]], rec_w[1, :rec_n[1]]
-        r_d, r_w = rec_d[2, :rec_n[2]], rec_w[2, :rec_n[2]]
-        ei = self.model.deck_ei
-        dt = self.dt
-        xprev, _ = fs.kinematics(b.step_index * dt)
-        for i in range(n):
-            x, xd = fs.kinematics((b.step_index + 1) * dt)
-            f = fs.step(b.surface(x, xd, xprev))
-            b.step(x, f)
-            xs[i] = x
-            fs_out[i] = f
-            u = b.u
-            w[i] = np.dot(w_w, u[w_d])
-            m[i] = 0.5 * ei * (np.dot(l_w, u[l_d]) + np.dot(r_w, u[r_d]))
-            xprev = x
-            if not math.isfinite(w[i]):
-                raise DivergenceError(f'the state became non-finite at t = {b.t:.4f} s')
-        self.iterations += n
-        return xs, fs_out, w, m
-
-    def _process(self, k0: int, xs: np.ndarray, f: np.ndarray, w: np.ndarray,
-                 m: np.ndarray) -> None:
+    def _process(self, k0: int, seg: Segment) -> None:
+        xs, f, w, m = seg.x, seg.f, seg.w, seg.m
         n = len(w)
+        self.iterations += seg.exchanges
         ws, ms = self.static(xs, self.fleet.fleet.static_loads)
         if xs.shape[1]:
             on = (xs >= 0.0) & (xs <= self.corridor_length)
@@ -606,6 +551,16 @@ class TrafficStream:
         self._counts.segments += 1
         self.guard.check(k0, self.dt, w, ws)
 
+    def _segment_end(self, k: int) -> int:
+        """Return the step the segment from ``k`` runs to: the next event, on a block boundary."""
+        sched, kb = self.schedule, self.block_steps
+        events = [k + self.max_segment_steps, sched.next_arrival, sched.next_departure,
+                  self.tracker.next_end]
+        target = -(-min(e for e in events if e is not None) // kb) * kb
+        if self.k_stop is not None:
+            target = min(target, self.k_stop)
+        return max(target, k + 1)
+
     def _at_rest(self) -> bool:
         b = self.bridge
         return not (b.u.any() or b.v.any() or b.a.any())
@@ -616,7 +571,6 @@ class TrafficStream:
 
     def run(self) -> Iterator[CrossingResult]:
         """Run the stream; yield each crossing as soon as its window is complete."""
-        advance = self._advance_compiled if self.engine == 'compiled' else self._advance_step
         sched, tracker, c = self.schedule, self.tracker, self._counts
         while True:
             t0 = time.perf_counter()
@@ -637,19 +591,17 @@ class TrafficStream:
             if finished:
                 return
             t0 = time.perf_counter()
-            events = [k + self.max_segment_steps, sched.next_arrival, sched.next_departure,
-                      tracker.next_end, self.k_stop]
-            target = max(min(e for e in events if e is not None), k + 1)
+            target = self._segment_end(k)
             if not sched.present and not tracker.open and self._at_rest():
                 self.bridge.step_index = target  # nothing moves until the next arrival
             else:
                 try:
-                    out = advance(target - k)
+                    seg = self._engine.advance(self.bridge, self.fleet, target - k)
                 except DivergenceError:  # non-finite: the segment is lost
                     yield from tracker.close(k) + tracker.flush()
                     raise
                 try:
-                    self._process(k, *out)
+                    self._process(k, seg)
                 except UnphysicalResponseError:  # the segment is accounted
                     yield from tracker.close(target) + tracker.flush()
                     raise

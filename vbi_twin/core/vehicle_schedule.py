@@ -58,6 +58,11 @@ class DynamicFleet:
         Their axle arrays.
     stepper : FleetStepper
         Their sprung-mass states (``stepper.z``, one row per axle).
+    forces : ndarray (n_axles,)
+        Contact force of each axle at the current step (N, compression +): the forces the
+        block coupling holds while it predicts the next block.  An arriving vehicle starts
+        with its static loads (it stands in static equilibrium); a driver that steps the
+        fleet keeps the others up to date, and rebuilds carry them over.
     version : int
         Incremented at every change of the axle set.
 
@@ -72,6 +77,7 @@ class DynamicFleet:
         self.vehicles: List[VehicleConfig] = []
         self.fleet = _empty_fleet()
         self.stepper = FleetStepper(self.fleet, nm, profile)
+        self.forces = np.zeros(0)
         self.version = 0
 
     @property
@@ -94,14 +100,17 @@ class DynamicFleet:
         self._rebuild([self.vehicles[i] for i in keep], keep)
 
     def _rebuild(self, vehicles: List[VehicleConfig], sources: List[int]) -> None:
-        old = [self.stepper.z[self.axles_of(i)].copy() if i >= 0 else None for i in sources]
+        old = [(self.stepper.z[self.axles_of(i)].copy(), self.forces[self.axles_of(i)].copy())
+               if i >= 0 else None for i in sources]
         fleet = (build_fleet(vehicles, self.corridor_length, self.gravity) if vehicles
                  else _empty_fleet())
         stepper = FleetStepper(fleet, self.nm, self.profile)
-        for j, z in enumerate(old):
-            if z is not None:
-                stepper.z[np.flatnonzero(fleet.vehicle == j)] = z
-        self.vehicles, self.fleet, self.stepper = vehicles, fleet, stepper
+        forces = fleet.static_loads.copy()
+        for j, state in enumerate(old):
+            if state is not None:
+                rows = np.flatnonzero(fleet.vehicle == j)
+                stepper.z[rows], forces[rows] = state
+        self.vehicles, self.fleet, self.stepper, self.forces = vehicles, fleet, stepper, forces
         self.version += 1
 
 
