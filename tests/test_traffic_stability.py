@@ -24,6 +24,7 @@ from vbi_twin.core.errors import DivergenceError, UnphysicalResponseError
 from vbi_twin.core.model import build_model
 from vbi_twin.core.stepper import BridgeStepper, FleetStepper
 from vbi_twin.core.stream import TrafficStream
+from vbi_twin.core.stream_engines import block_steps, run_coupled
 from vbi_twin.core.structures import band_to_dense
 from vbi_twin.core.traffic import record_to_vehicle, TrafficRecord, vehicles_from_records
 from vbi_twin.core.vehicles import build_fleet, Fleet
@@ -55,18 +56,24 @@ def class9(direction, gravity):
 
 class PeriodDriver:
     """
-    One truck per headway over the corridor, step by step, with the structures' energy audit.
+    One truck per headway over the corridor, with the structures' energy audit.
 
     As in a traffic stream, each truck enters the model in static equilibrium and the
-    structural state runs on from one truck to the next.  With ``homogeneous`` the static
-    axle loads are left out, so that the map from the state before a crossing to the state
-    after it is linear: its growth is that of a disturbance of the periodic response.
+    structural state runs on from one truck to the next.  The coupling is the configuration's:
+    blocks of ``K`` steps (``K = 1``: staggered), each predicted with the contact forces of the
+    step before it held, the structure then stepped one step at a time so that the audit sees
+    every step (with ``audit`` False, the compiled loop of the stream instead).  With
+    ``homogeneous`` the static axle loads are left out, so that the map from the state before
+    a crossing to the state after it is linear: its growth is that of a disturbance of the
+    periodic response.
     """
 
     def __init__(self, cfg, homogeneous=False):
         self.model = build_model(cfg)
+        self.solver = cfg.solver
         self.sm = self.model.structure
         self.pa = self.model.profile
+        self.block = block_steps(cfg.solver)
         self.bridge = BridgeStepper(self.sm, self.pa)
         self.audit = EnergyAudit(self.sm, float(self.pa.prof[4]))
         self.n_steps = int(round(HEADWAY / cfg.solver.dt))
@@ -82,7 +89,7 @@ class PeriodDriver:
         """Return the structural energy, J."""
         return self.audit.energy(self.bridge.u, self.bridge.v)
 
-    def crossing(self, direction):
+    def crossing(self, direction, audit=True):
         """Run one headway with a truck in ``direction``; return ``(E0, E1)`` (J)."""
         b = self.bridge
         k0 = b.step_index
@@ -94,15 +101,30 @@ class PeriodDriver:
         self.audit.reset()
         load0 = self.audit.load_vector(np.zeros(0), np.zeros(0))
         xprev, _ = fs.kinematics(k0 * b.dt)
-        for k in range(k0, k0 + self.n_steps):
-            x, xd = fs.kinematics((k + 1) * b.dt)
-            f = fs.step(b.surface(x, xd, xprev))
-            state0 = (b.u.copy(), b.v.copy(), b.a.copy())
-            b.step(x, f)
-            load1 = self.audit.load_vector(x, f)
-            self.audit.step(state0, load0, (b.u, b.v, b.a), load1)
-            load0 = load1
-            xprev = x
+        f_hold = fl.static_loads.copy()
+        if not audit:
+            n, nax = self.n_steps, fl.n_axles
+            outs = tuple(np.zeros((n, nax)) for _ in range(4)) + (np.zeros((n, 0)),)
+            rec = (np.zeros(0, dtype=np.int64), np.zeros((0, 1), dtype=np.int64),
+                   np.zeros((0, 1)))                    # nothing recorded
+            done, _ = run_coupled(self.sm, self.pa, self.solver, fs.fleet,
+                                  (b.u, b.v, b.a, fs.z), f_hold, k0, n, rec, outs)
+            assert done == n
+            b.step_index += n
+            return e0, self.energy()
+        for k in range(k0, k0 + self.n_steps, self.block):
+            moves = [fs.kinematics((j + 1) * b.dt)
+                     for j in range(k, min(k + self.block, k0 + self.n_steps))]
+            xs = np.array([x for x, _ in moves])
+            fb = fs.step_block(b.predict_surfaces(xs, np.array([xd for _, xd in moves]),
+                                                  xprev, f_hold))
+            for x, f in zip(xs, fb):
+                state0 = (b.u.copy(), b.v.copy(), b.a.copy())
+                b.step(x, f)
+                load1 = self.audit.load_vector(x, f)
+                self.audit.step(state0, load0, (b.u, b.v, b.a), load1)
+                load0 = load1
+            xprev, f_hold = xs[-1], fb[-1]
         return e0, self.energy()
 
 
@@ -131,7 +153,7 @@ def _growth_per_crossing(overrides, n=12):
     drv.bridge.u[:], drv.bridge.v[:], drv.bridge.a[:] = u, v, a
     e_start = drv.energy()
     for i in range(n):
-        drv.crossing(1 if i % 2 == 0 else -1)
+        drv.crossing(1 if i % 2 == 0 else -1, audit=False)
     return (drv.energy() / e_start) ** (0.5 / n)
 
 
@@ -141,7 +163,7 @@ def test_the_average_acceleration_rule_lets_the_periodic_feed_grow():
     assert growth > 1.01, f'amplitude growth {growth:.5f} per crossing'
 
 
-@pytest.mark.parametrize('coupling', ['staggered'])
+@pytest.mark.parametrize('coupling', ['staggered', 'block'])
 def test_periodic_feed_does_not_amplify_a_disturbance(coupling):
     """
     A disturbance of the periodic response decays (or stays) over crossings of the feed.
@@ -150,7 +172,8 @@ def test_periodic_feed_does_not_amplify_a_disturbance(coupling):
     1 ms step cannot resolve (above 1/(20 dt) = 50 Hz), where the growing mode of the report
     lives.  A linear undamped structure under a passing vehicle whose suspension is damped
     cannot gain energy crossing after crossing; the amplitude ratio over 12 crossings must stay
-    below 1 (today's code: the amplitude grows by about 1 % per crossing).
+    below 1, for the staggered scheme and for blocks of ``solver.block_steps`` steps (with the
+    energy-conserving rule it grows, the test above).
     """
     cfg = load_config(None, [f'solver.coupling={coupling}'])
     drv = PeriodDriver(cfg, homogeneous=True)
@@ -159,13 +182,14 @@ def test_periodic_feed_does_not_amplify_a_disturbance(coupling):
     e_start = drv.energy()
     n = 12
     for i in range(n):
-        drv.crossing(1 if i % 2 == 0 else -1)
+        drv.crossing(1 if i % 2 == 0 else -1, audit=False)
     growth = (drv.energy() / e_start) ** (0.5 / n)
     print(f"amplitude ratio per crossing {growth:.5f}")
     assert growth < 1.0, f'amplitude growth {growth:.5f} per crossing'
 
 
-def test_energy_audit_closes_per_crossing():
+@pytest.mark.parametrize('coupling', ['staggered', 'block'])
+def test_energy_audit_closes_per_crossing(coupling):
     """
     Per crossing, the change of structural energy equals the work of the axle forces.
 
@@ -179,7 +203,7 @@ def test_energy_audit_closes_per_crossing():
     unresolved modes it damps, :mod:`vbi_twin.core.newmark`), and a small one: at most a
     tenth of the energy the axles put in (about 5 % here).
     """
-    cfg = load_config(None, [])
+    cfg = load_config(None, [f'solver.coupling={coupling}'])
     drv = PeriodDriver(cfg)
     for i in range(3):
         e0, e1 = drv.crossing(1 if i % 2 == 0 else -1)
