@@ -10,8 +10,9 @@ crossings, the largest 1+IM of the first and the last tenth of the crossings, th
 guard with its reason).
 
 Usage: ``python benchmarks/bench_traffic_stability.py [--trucks N] [--set KEY=VALUE ...]``
-(default 3,000 trucks, about 3.3 simulated hours; ``--set solver.coupling=iterated``,
-``--set solver.dt=0.0005``, ``--set solver.damping_ratios=[0.02,0.02]`` for the variants).
+(default 3,000 trucks, about 3.3 simulated hours; ``--set solver.coupling=block``,
+``--set solver.coupling=iterated``, ``--set solver.dt=0.0005``,
+``--set solver.damping_ratios=[0.02,0.02]`` for the variants).
 Exit code 1 if the run stopped or the largest 1+IM of the last tenth is above ``--bound``
 (default 1.5).
 """

@@ -287,3 +287,30 @@ def test_block_coupling_fleet_changes_on_block_boundaries():
     assert all(n % 20 == 0 for _, n, _ in starts[:-1])
     assert max(n for _, n, _ in starts) == 60             # 45 rounded up to whole blocks
     assert stream.stats.rebuilds == 4
+
+
+def test_cli_traffic_runs_the_block_coupling(tmp_path, capsys):
+    """``vbi-twin traffic`` with blocks gives the stream's crossings of that configuration."""
+    sets = ['--set', 'solver.free_vibration=0.2', '--set', 'slab.length=3.0']
+    base = ['traffic', str(SAMPLE), '--config', str(ROOT / 'config' / 'yang2004.yaml'),
+            *sets, '--limit', '2', '--json']
+    blocks = ['--set', 'solver.coupling=block', '--set', 'solver.block_steps=7']
+    assert cli.main(base + blocks) == 0
+    got = json.loads(capsys.readouterr().out)
+    assert got['coupling'] == 'block' and got['block_steps'] == 7
+    assert cli.main(base) == 0
+    stagger = json.loads(capsys.readouterr().out)
+    assert stagger['coupling'] == 'staggered' and stagger['block_steps'] == 1
+    from vbi_twin.io.config import load_config
+    from vbi_twin.io.traffic import read_feed
+    cfg = load_config(ROOT / 'config' / 'yang2004.yaml',
+                      ['solver.free_vibration=0.2', 'slab.length=3.0', 'solver.coupling=block',
+                       'solver.block_steps=7'])
+    recs = list(read_feed(SAMPLE))[:2]
+    ref = list(TrafficStream(cfg, vehicles_from_records(recs, gravity=cfg.solver.gravity)))
+    assert [r['vehicles'] for r in got['results']] == [';'.join(c.vehicles) for c in ref]
+    for row, c, st in zip(got['results'], ref, stagger['results']):
+        assert row['impact_factor'] == pytest.approx(c.impact_factor, rel=1e-12)
+        assert row['impact_factor'] != pytest.approx(st['impact_factor'], rel=1e-7)
+    assert cli.main(base[:-1] + blocks) == 0
+    assert 'block coupling, 7 steps per exchange' in capsys.readouterr().out

@@ -5,11 +5,13 @@ The ``traffic`` subcommand: run a weigh-in-motion feed through the twin in-proce
 :mod:`vbi_twin.io.traffic`), turns every record into a sprung-mass vehicle
 (:func:`vbi_twin.core.traffic.record_to_vehicle`), runs them as one stream over the corridor of
 the configuration (:class:`vbi_twin.core.stream.TrafficStream`) and reports every crossing's
-1+IM with the vehicles involved and a flag above the limit.  With ``--out DIR`` the crossings
-are appended to ``DIR/crossings.csv`` as they complete and the counters are written to
-``DIR/traffic_stats.json``.  Results stream: each crossing is printed (and written) when it
-completes and none is kept, also with ``--json``, whose one object lists the ``results``
-first, as they come, and the counters after them.
+1+IM with the vehicles involved and a flag above the limit.  Every ``solver.coupling`` runs
+(``staggered``, ``iterated``, ``block`` with ``solver.block_steps`` steps per exchange; the step
+engine: not ``iterated``); the summary names it (``coupling``, ``block_steps``).  With
+``--out DIR`` the crossings are appended to ``DIR/crossings.csv`` as they complete and the
+counters are written to ``DIR/traffic_stats.json``.  Results stream: each crossing is printed
+(and written) when it completes and none is kept, also with ``--json``, whose one object lists
+the ``results`` first, as they come, and the counters after them.
 
 A run whose state becomes non-finite or whose response is no longer physical
 (:class:`vbi_twin.core.guard.ResponseGuard`) stops after reporting and writing every crossing
@@ -35,7 +37,9 @@ from typing import Any, Dict, List, Optional
 
 from vbi_twin.commands.common import _finite, _json_default, add_config_args, config_from_args
 from vbi_twin.core.errors import ConfigError, DivergenceError, VbiError
+from vbi_twin.core.config import SolverConfig
 from vbi_twin.core.stream import CROSSING_COLUMNS, LIMIT, TrafficStream
+from vbi_twin.core.stream_engines import block_steps
 from vbi_twin.core.traffic import KMH_MS, LIMITS, vehicles_from_records
 from vbi_twin.io.outputs import check_output_dir
 from vbi_twin.io.traffic import CrossingCsv, detect_file_format, FeedStats, read_feed
@@ -132,6 +136,13 @@ def empty_result(feed_stats: FeedStats, unusable: List[str], stream: Any) -> str
     return head + (': ' + '; '.join(parts) if parts else '')
 
 
+def coupling_text(solver: SolverConfig) -> str:
+    """Return the coupling of a run as printed: ``block coupling, 20 steps per exchange``."""
+    if solver.coupling == 'block':
+        return f'block coupling, {block_steps(solver)} steps per exchange'
+    return f'{solver.coupling} coupling'
+
+
 def cmd_traffic(args: argparse.Namespace) -> int:
     """Run the feed and report the crossings."""
     check_options(args)
@@ -200,6 +211,7 @@ def cmd_traffic(args: argparse.Namespace) -> int:
         'unusable_records': len(unusable), 'stream_stats': stream.stats.as_dict(),
         'crossings': crossings, 'flagged': stream.stats.flagged, 'limit': args.flag_above,
         'simulated_s': stream.bridge.t, 'wall_s': wall,
+        'coupling': cfg.solver.coupling, 'block_steps': block_steps(cfg.solver),
         'crossings_csv': str(out / 'crossings.csv') if out else None,
         'stopped': stopped, 'warnings': list(stream.warnings),
     }
@@ -215,7 +227,8 @@ def cmd_traffic(args: argparse.Namespace) -> int:
             f'{" (" + reasons + ")" if reasons else ""}, {fs["skipped"]} lines skipped\n'
             f'{crossings} crossings of {stream.stats.admitted} vehicles, '
             f'{stream.stats.flagged} flagged above 1+IM = {args.flag_above:g}; '
-            f'{stream.bridge.t:.1f} s simulated in {wall:.1f} s\n')
+            f'{stream.bridge.t:.1f} s simulated in {wall:.1f} s '
+            f'({coupling_text(cfg.solver)})\n')
         for warning in stream.warnings:
             sys.stdout.write(f'warning: {warning}\n')
         if stopped is not None:
