@@ -606,9 +606,3 @@ class TrafficStream:
                     yield from tracker.close(target) + tracker.flush()
                     raise
             c.wall_s += time.perf_counter() - t0
-
-
-def stream_crossings(cfg: VbiConfig, vehicles: Iterable[VehicleConfig],
-                     **options: Any) -> Iterator[CrossingResult]:
-    """Shorthand for ``TrafficStream(cfg, vehicles, **options).run()``."""
-    return TrafficStream(cfg, vehicles, **options).run()
