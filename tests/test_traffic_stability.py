@@ -281,9 +281,11 @@ def test_guard_stops_with_typed_error_and_keeps_crossings():
     assert not got[-1].complete and got[-1].impact_factor > 10
 
 
-def test_non_finite_state_stops_and_keeps_crossings():
-    cfg = _small(damping_ratios=(0.02, 0.02))
-    got, err = _collect(_Injecting(cfg, _trucks(6), at=4, value=np.nan))
+@pytest.mark.parametrize('coupling, engine', [('staggered', 'compiled'), ('block', 'compiled'),
+                                              ('block', 'step')])
+def test_non_finite_state_stops_and_keeps_crossings(coupling, engine):
+    cfg = _small(damping_ratios=(0.02, 0.02), coupling=coupling, block_steps=7)
+    got, err = _collect(_Injecting(cfg, _trucks(6), at=4, value=np.nan, engine=engine))
     assert not isinstance(err, UnphysicalResponseError) and 'non-finite' in str(err)
     assert sum(c.complete for c in got) >= 3
 

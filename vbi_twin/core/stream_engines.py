@@ -181,6 +181,13 @@ class CompiledEngine(_Engine):
 class StepEngine(_Engine):
     """A segment block by block through the steppers (the calls of the ROS nodes)."""
 
+    def __init__(self, model: Model, solver: SolverConfig) -> None:
+        super().__init__(model, solver)
+        rec_n, rec_d, rec_w = self.operators
+        self._rows = np.zeros((len(rec_n), model.structure.asm.n_free))
+        for p, count in enumerate(rec_n):
+            np.add.at(self._rows[p], rec_d[p, :count], rec_w[p, :count])
+
     def advance(self, bridge: BridgeStepper, fleet: DynamicFleet, n: int) -> Segment:
         """Advance ``bridge`` and ``fleet`` ``n`` steps in place (see :class:`_Engine`)."""
         kin = fleet.fleet.kin
@@ -191,24 +198,21 @@ class StepEngine(_Engine):
         for i in range(n):
             kernels.kinematics(kin, (k0 + i + 1) * dt, xs[i], xds[i])
         f = np.zeros((n, nax))
-        rec = np.zeros((n, 3))
-        rec_n, rec_d, rec_w = self.operators
+        rec = np.zeros((n, self._rows.shape[0]))
         xprev, _ = fleet.stepper.kinematics(k0 * dt)
         blocks = 0
         for s in range(0, n, self.block):
             e = min(s + self.block, n)
             surfs = bridge.predict_surfaces(xs[s:e], xds[s:e], xprev, fleet.forces)
             f[s:e] = fleet.stepper.step_block(surfs)
-            us, _ = bridge.step_block(xs[s:e], f[s:e])
-            for p in range(rec.shape[1]):
-                rec[s:e, p] = us[:, rec_d[p, :rec_n[p]]] @ rec_w[p, :rec_n[p]]
+            rec[s:e] = bridge.step_block(xs[s:e], f[s:e])[0] @ self._rows.T
             fleet.forces[:] = f[e - 1]
             xprev = xs[e - 1]
             blocks += 1
-            bad = ~np.isfinite(rec[s:e, 0])
-            if bad.any():
-                k_bad = k0 + s + 1 + int(np.argmax(bad))
-                raise DivergenceError(f'the state became non-finite at t = {k_bad * dt:.4f} s')
+        bad = ~np.isfinite(rec[:, 0])
+        if bad.any():
+            k_bad = k0 + 1 + int(np.argmax(bad))
+            raise DivergenceError(f'the state became non-finite at t = {k_bad * dt:.4f} s')
         return self._segment(xs, f, rec, blocks)
 
 
