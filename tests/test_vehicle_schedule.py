@@ -2,6 +2,7 @@
 
 import math
 
+import numpy as np
 import pytest
 
 from vbi_twin.core.config import VehicleConfig
@@ -57,3 +58,21 @@ def test_blocks_admit_at_the_boundary_before_and_release_at_the_boundary_after(b
 def test_block_steps_must_be_positive():
     with pytest.raises(ValueError, match='block_steps'):
         _schedule(0)
+
+
+def test_fleet_carries_contact_forces_and_arrivals_start_with_their_static_loads():
+    sched = _schedule(1)
+    fleet = sched.fleet
+    sched.admit(_due(0.0381))
+    first = fleet.axles_of(0)
+    np.testing.assert_array_equal(fleet.forces, fleet.fleet.static_loads)
+    fleet.forces[first] = [1.0, 2.0, 3.0][:len(first)]      # as a driver's step leaves them
+    held = fleet.forces[first].copy()
+    sched.admit(_due(0.0702))
+    assert fleet.names == ('v0', 'v1')
+    np.testing.assert_array_equal(fleet.forces[fleet.axles_of(0)], held)
+    loads = fleet.fleet.static_loads[fleet.axles_of(1)]
+    assert loads.min() > 0
+    np.testing.assert_array_equal(fleet.forces[fleet.axles_of(1)], loads)
+    fleet.remove([0])
+    np.testing.assert_array_equal(fleet.forces, loads)      # the one left keeps its forces
