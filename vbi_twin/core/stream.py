@@ -437,10 +437,12 @@ class TrafficStream:
     """
     Run a stream of vehicles over the corridor and yield per-crossing results.
 
-    Composes a :class:`DynamicFleet` (the present vehicles), a :class:`VehicleSchedule` (when
-    they enter and leave), a :class:`~vbi_twin.core.stepper.BridgeStepper` (the structures), a
-    :class:`QuasiStatic` sweep and a :class:`CrossingTracker`; a driver that steps the
-    structures elsewhere (the ROS nodes) can use those parts directly.
+    Composes a :class:`~vbi_twin.core.vehicle_schedule.DynamicFleet` (the present vehicles),
+    a :class:`~vbi_twin.core.vehicle_schedule.VehicleSchedule` (when they enter and leave), a
+    :class:`~vbi_twin.core.stepper.BridgeStepper` (the structures), an engine of
+    :mod:`vbi_twin.core.stream_engines` (the coupled steps), a :class:`QuasiStatic` sweep and a
+    :class:`CrossingTracker`; a driver that steps the structures elsewhere (the ROS nodes) can
+    use those parts directly.
 
     Parameters
     ----------
@@ -465,6 +467,12 @@ class TrafficStream:
 
     Attributes
     ----------
+    block_steps : int
+        Steps per exchange: ``solver.block_steps`` for the block coupling, else 1; the fleet
+        changes only at the steps ``k`` with ``k % block_steps == 0``.
+    iterations : int
+        Coupling exchanges so far (iterations of the staggered and iterated couplings, blocks
+        of the block coupling).
     warnings : list of str
         Warnings about the configuration (also logged), e.g. undamped structures.
 
