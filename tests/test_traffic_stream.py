@@ -142,8 +142,9 @@ def test_departure_time_is_when_the_last_axle_leaves_the_corridor():
     assert c.t_deck_clear == pytest.approx(t_off)
 
 
-def test_engines_agree_on_a_feed():
-    cfg = _cfg()
+@pytest.mark.parametrize('coupling', ['staggered', 'block'])
+def test_engines_agree_on_a_feed(coupling):
+    cfg = _cfg(coupling=coupling, block_steps=7)
     vs = [_hl93(0.0, 'a'), _hl93(1.0, 'b', direction=-1, speed=22.0), _hl93(4.0, 'c')]
     a = list(TrafficStream(cfg, vs, engine='compiled'))
     b = list(TrafficStream(cfg, vs, engine='step'))
@@ -167,7 +168,7 @@ def test_stop_early_late_vehicles_and_bad_options(caplog):
     cfg = _cfg()
     stream = TrafficStream(cfg, [_hl93(0.0, 'a'), _hl93(0.5, 'b'), _hl93(0.2, 'late')],
                            t_end=1.2)
-    with caplog.at_level(logging.WARNING, logger='vbi_twin.core.stream'):
+    with caplog.at_level(logging.WARNING, logger='vbi_twin.core.vehicle_schedule'):
         out = list(stream)
     assert len(out) == 1 and not out[0].complete and out[0].vehicles == ('a', 'b')
     assert stream.stats.late == 1 and 'late' in caplog.text
@@ -237,3 +238,79 @@ def test_cli_traffic_appends_a_csv_summary(tmp_path, capsys):
     stats = json.loads((tmp_path / 'traffic_stats.json').read_text())
     assert stats['crossings'] == first['crossings']
     assert cli.main(['traffic', str(tmp_path / 'none.csv')]) == 2
+
+
+@pytest.mark.parametrize('engine', ['compiled', 'step'])
+@pytest.mark.parametrize('block', [20, 7])
+def test_block_coupling_crossings_equal_simulate(block, engine):
+    """
+    With blocks of K steps the stream runs the blocks of one simulate() from step 0.
+
+    The entries are off the block boundaries, the overlapping pair makes rebuilds while a
+    vehicle is on the corridor, and short segments restart the compiled loop many times with
+    the held contact forces carried over.
+    """
+    cfg = _cfg(coupling='block', block_steps=block)
+    single = [_hl93(0.3705, 'a', speed=25.0)]
+    pair = [_hl93(0.1, 'a'), _hl93(0.7, 'b', direction=-1, speed=20.0)]
+    for vs, seg in ((single, 2000), (pair, 2000), (pair, 37)):
+        ref = _simulate(cfg, vs)
+        s = ref.summary()
+        stagger = _simulate(_cfg(), vs).impact_factor
+        assert abs(ref.impact_factor - stagger) > 1e-6 * stagger   # the blocks matter
+        stream = TrafficStream(cfg, vs, engine=engine, max_segment_steps=seg)
+        (c,) = list(stream)
+        assert c.vehicles == tuple(v.name for v in vs) and c.complete
+        assert c.impact_factor == pytest.approx(ref.impact_factor, rel=1e-9, abs=0)
+        assert c.impact_factor_moment == pytest.approx(ref.impact_factor_moment, rel=1e-9,
+                                                       abs=0)
+        assert c.deck_midspan_min_m == pytest.approx(s['deck_midspan_min_m'], rel=1e-9)
+        assert c.contact_force_min_N == pytest.approx(s['contact_force_min_N'], rel=1e-9)
+        assert stream.stats.admitted == stream.stats.departed == len(vs)
+        assert stream.iterations == pytest.approx(stream.stats.steps / block, abs=3)
+
+
+def test_block_coupling_fleet_changes_on_block_boundaries():
+    cfg = _cfg(coupling='block', block_steps=20)
+    vs = [_hl93(0.1, 'a'), _hl93(0.7, 'b', direction=-1, speed=20.0)]
+    stream = TrafficStream(cfg, vs, max_segment_steps=45)
+    starts = []
+    advance = stream._engine.advance
+
+    def watch(bridge, fleet, n):
+        starts.append((bridge.step_index, n, fleet.version))
+        return advance(bridge, fleet, n)
+    stream._engine.advance = watch
+    list(stream)
+    assert len(starts) > 10
+    assert all(k % 20 == 0 for k, _, _ in starts)
+    assert all(n % 20 == 0 for _, n, _ in starts[:-1])
+    assert max(n for _, n, _ in starts) == 60             # 45 rounded up to whole blocks
+    assert stream.stats.rebuilds == 4
+
+
+def test_cli_traffic_runs_the_block_coupling(tmp_path, capsys):
+    """``vbi-twin traffic`` with blocks gives the stream's crossings of that configuration."""
+    sets = ['--set', 'solver.free_vibration=0.2', '--set', 'slab.length=3.0']
+    base = ['traffic', str(SAMPLE), '--config', str(ROOT / 'config' / 'yang2004.yaml'),
+            *sets, '--limit', '2', '--json']
+    blocks = ['--set', 'solver.coupling=block', '--set', 'solver.block_steps=7']
+    assert cli.main(base + blocks) == 0
+    got = json.loads(capsys.readouterr().out)
+    assert got['coupling'] == 'block' and got['block_steps'] == 7
+    assert cli.main(base) == 0
+    stagger = json.loads(capsys.readouterr().out)
+    assert stagger['coupling'] == 'staggered' and stagger['block_steps'] == 1
+    from vbi_twin.io.config import load_config
+    from vbi_twin.io.traffic import read_feed
+    cfg = load_config(ROOT / 'config' / 'yang2004.yaml',
+                      ['solver.free_vibration=0.2', 'slab.length=3.0', 'solver.coupling=block',
+                       'solver.block_steps=7'])
+    recs = list(read_feed(SAMPLE))[:2]
+    ref = list(TrafficStream(cfg, vehicles_from_records(recs, gravity=cfg.solver.gravity)))
+    assert [r['vehicles'] for r in got['results']] == [';'.join(c.vehicles) for c in ref]
+    for row, c, st in zip(got['results'], ref, stagger['results']):
+        assert row['impact_factor'] == pytest.approx(c.impact_factor, rel=1e-12)
+        assert row['impact_factor'] != pytest.approx(st['impact_factor'], rel=1e-7)
+    assert cli.main(base[:-1] + blocks) == 0
+    assert 'block coupling, 7 steps per exchange' in capsys.readouterr().out
