@@ -26,7 +26,6 @@ from vbi_twin.core.config import VbiConfig, VehicleConfig  # noqa: E402
 from vbi_twin.core.model import build_model  # noqa: E402
 from vbi_twin.core.simulate import simulate  # noqa: E402
 from vbi_twin.nodes import step_block as sb  # noqa: E402
-from vbi_twin.nodes.crossing_state import BlockSequence, Extremes, GAP, LATE, TAKE  # noqa: E402
 
 ROWS = 20
 
@@ -102,9 +101,16 @@ def feed(node, msgs, final_step):
     for msg in msgs:
         node._on_steps(msg)
     node._drain()
-    node.bridge_final = final_step
-    node._process()
+    node._on_status(status_msg('finished', final_step))
     assert node.finished
+
+
+def status_msg(state, step):
+    """The bridge's run status (``/vbi/bridge/status``)."""
+    from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+    return DiagnosticStatus(name='vbi_bridge', hardware_id='vbi_twin/bridge',
+                            values=[KeyValue(key='state', value=state),
+                                    KeyValue(key='step', value=str(step))])
 
 
 def on_deck(res, model):
@@ -115,44 +121,6 @@ def on_deck(res, model):
 def window_if(res, a, b):
     """Deflection 1+IM over steps a .. b - 1 of the reference (closed form of the ratio)."""
     return np.abs(res.deck_mid[a:b]).max() / np.abs(res.deck_mid_static[a:b]).max()
-
-
-# --- the block sequence and the event extremes ------------------------------------------------
-def test_block_sequence_takes_later_blocks_across_a_gap():
-    seq = BlockSequence(last=200)
-    assert seq.take(0, 20) == (TAKE, 0)
-    assert seq.take(60, 20) == (GAP, 20)           # 20 .. 59 missing
-    assert seq.passable(20) is None                # not confirmed yet
-    assert seq.take(40, 20) == (LATE, 80)          # not the start of the gap: refused
-    assert seq.take(80, 5) == (TAKE, 80)           # continues: the gap is confirmed
-    assert seq.gaps == {20: 60} and seq.next == 85
-    assert seq.passable(20) == 60 and seq.passable(20) is None
-    assert seq.take(190, 20) == (LATE, 85)         # beyond the run's last step
-
-
-def test_block_sequence_a_stray_later_block_costs_only_its_own_steps():
-    seq = BlockSequence(last=10**6)
-    assert seq.take(0, 20) == (TAKE, 0)
-    assert seq.take(5000, 20) == (GAP, 20)         # a stray block far ahead
-    for k0 in range(20, 5000, 20):                 # the real ones fill the gap
-        assert seq.take(k0, 20) == (TAKE, 5020)
-    assert seq.gaps == {} and seq.passable(20) is None
-    assert seq.take(5000, 20)[0] == LATE and seq.take(5020, 20)[0] == TAKE
-
-
-def test_frozen_event_keeps_the_steps_before_the_fault():
-    e = Extremes(0)
-    e.add(0, 0.0, -1.0, -1.0, 2.0, 2.0)
-    e.add(1, 0.001, -1.2, -1.0, 2.0, 2.0)
-    e.freeze(2, 'truck a dropped after step 1')
-    e.add(2, 0.002, -9.0, -1.0, 9.0, 2.0)          # not applied
-    e.add_force(-5.0)
-    assert e.impact_factor == pytest.approx(1.2) and e.impact_factor_moment == 1.0
-    assert e.end == 2 and e.window_end == 1 and not e.complete
-    assert e.f_min == np.inf and not e.exceeds(1.0)
-    done = Extremes(0)
-    done.add(0, 0.0, -1.2, -1.0, 1.0, 1.0)
-    assert done.exceeds(1.1) and not done.exceeds(1.3)
 
 
 # --- the monitor node ---------------------------------------------------------------------------
@@ -247,12 +215,6 @@ def test_dropped_truck_is_no_exceedance_and_its_crossing_stops_at_the_drop(monit
     assert values['crossings_above_limit'] == '0' and values['incomplete_crossings'] == '1'
     assert 'above' not in status.message and 'incomplete' in status.message
     assert values['last_crossing_incomplete_reason'] == c['incomplete_reason']
-
-
-def test_crossing_state_is_ros_free():
-    text = Path(__file__).resolve().parents[1].joinpath(
-        'vbi_twin', 'nodes', 'crossing_state.py').read_text()
-    assert 'rclpy' not in text and 'import ros' not in text
 
 
 def test_end_of_run_is_not_held_back_by_the_monitors_own_diagnostics(monitor):

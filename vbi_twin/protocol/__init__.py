@@ -1,0 +1,1 @@
+"""The twin's protocol state machines, ROS-free: fed decoded messages, they say what to send."""
