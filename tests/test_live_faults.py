@@ -106,7 +106,7 @@ def feed(node, msgs, final_step):
 
 
 def status_msg(state, step):
-    """The bridge's run status (``/vbi/bridge/status``)."""
+    """Return the bridge's run status (``/vbi/bridge/status``)."""
     from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
     return DiagnosticStatus(name='vbi_bridge', hardware_id='vbi_twin/bridge',
                             values=[KeyValue(key='state', value=state),
