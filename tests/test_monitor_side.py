@@ -202,6 +202,9 @@ def test_bridge_failure_and_rejections():
     cfg = VbiConfig()
     model = build_model(cfg)
     state = side(cfg, model)
+    state.on_bridge_status({'state': 'finished'}, '', now=0.0)        # no step: refused
+    state.on_bridge_status({'state': 'running', 'dropped/truck': 'x'}, '', now=0.0)
+    assert state.bridge_final is None and not state.dropped and state.rejected['malformed'] == 2
     state.on_bridge_status({'state': 'failed', 'step': '1', 'rejected/non_finite': '3'},
                            'deck diverged', now=0.0)
     n = len(state.ids)
@@ -212,6 +215,8 @@ def test_bridge_failure_and_rejections():
     out = state.result()
     assert state.finished and 'the bridge failed: deck diverged' in out['problems']
     assert out['bridge_rejected'] == {'non_finite': 3} and out['rejected']['out_of_order'] == 1
+    assert any('rejected a message on /vbi/bridge/status: malformed: ' in item[2]
+               for item in kinds(state, 'log'))
     assert state.diagnostics()[0] == 'error'
 
 

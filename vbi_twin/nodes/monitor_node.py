@@ -139,7 +139,7 @@ class MonitorNode(TwinNode):
             try:
                 rows = sb.decode_block(msg, n)
             except m.Rejected as err:
-                self.state.reject(err.reason, m.STEPS, str(err))
+                self.state.reject(err.reason, m.STEPS, err.detail)
                 continue
             self.state.take_block(int(rows[0, 0]), rows[:, _MID], rows[:, sb.X0:sb.X0 + n],
                                   rows[:, sb.X0 + n:])
@@ -171,7 +171,7 @@ class MonitorNode(TwinNode):
             k = m.stamp_step(msg, self.dt)
             g = self.index.group(msg.name)
         except m.Rejected as err:
-            self.state.reject(err.reason, m.TRAFFIC_LOADS, str(err))
+            self.state.reject(err.reason, m.TRAFFIC_LOADS, err.detail)
         else:
             refused = self.state.on_loads(k, g.axles, msg.effort)
             if refused:

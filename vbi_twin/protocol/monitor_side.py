@@ -33,7 +33,8 @@ from vbi_twin.core.model import Model
 from vbi_twin.core.slots import PARK
 from vbi_twin.protocol.monitor_report import diagnostics, run_problems, summary
 from vbi_twin.protocol.step_sequence import BlockSequence, GAP, LATE
-from vbi_twin.topics import MALFORMED, OUT_OF_ORDER, REJECT_REASONS, STEPS
+from vbi_twin.topics import (BRIDGE_STATUS, MALFORMED, OUT_OF_ORDER, REJECT_REASONS, STEPS,
+                             TRAFFIC_VEHICLES)
 
 #: Positions (m) below which a slot axle counts as parked (:data:`vbi_twin.core.slots.PARK`).
 PARK_BELOW = 0.5 * PARK
@@ -113,12 +114,13 @@ class MonitorSide:
             if history else None
 
     # --- input ---------------------------------------------------------------------------------
-    def reject(self, reason: str, topic: str, text: str) -> None:
+    def reject(self, reason: str, topic: str, detail: str) -> None:
         """Count a rejected message (logged: the first 20, then every 1000th)."""
         self.rejected[reason] += 1
         n = sum(self.rejected.values())
         if n <= 20 or n % 1000 == 0:
-            self._log('warning', f'rejected a message on {topic}: {text} ({n} so far)')
+            self._log('warning', f'rejected a message on {topic}: {reason}: {detail} ({n} so '
+                                 'far)')
 
     def take_block(self, k0: int, mid: np.ndarray, xs: np.ndarray, fs: np.ndarray) -> None:
         """
@@ -152,15 +154,21 @@ class MonitorSide:
 
     def on_bridge_status(self, values: Dict[str, str], message: str, now: float) -> None:
         """Take the bridge's run status (``state``, ``step``, ``dropped/<vehicle>``, ...)."""
+        try:
+            drops = {self.index_of[key.split('/', 1)[1]]: int(value)
+                     for key, value in values.items()
+                     if key.startswith('dropped/') and key.split('/', 1)[1] in self.index_of}
+            state = values.get('state')
+            final = int(values['step']) if state in ('finished', 'failed') else None
+        except (KeyError, ValueError) as exc:
+            self.reject(MALFORMED, BRIDGE_STATUS, f'bad value {exc}')
+            return
         self.bridge_values = dict(values)
-        for key, value in values.items():
-            if key.startswith('dropped/'):
-                v = self.index_of.get(key.split('/', 1)[1])
-                if v is not None and v not in self.dropped:
-                    self._drop(v, int(value))
-        state = values.get('state')
-        if state in ('finished', 'failed') and self.bridge_final is None:
-            self.bridge_final = int(values.get('step', '0'))
+        for v, last in sorted(drops.items()):
+            if v not in self.dropped:
+                self._drop(v, last)
+        if final is not None and self.bridge_final is None:
+            self.bridge_final = final
             self.bridge_failed = message if state == 'failed' else ''
             self.t_final = now
 
@@ -172,7 +180,7 @@ class MonitorSide:
             if not 0 <= slot < len(self.names):
                 raise ValueError(f'slot {slot}')
         except (ValueError, KeyError, TypeError) as exc:
-            self.reject(MALFORMED, 'the vehicle announcements', f'vehicle announcement: {exc}')
+            self.reject(MALFORMED, TRAFFIC_VEHICLES, f'vehicle announcement: {exc}')
             return
         hist = self.slot_history[slot]
         hist.append((k, name))
