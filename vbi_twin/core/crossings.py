@@ -8,19 +8,13 @@ deflection, ``w_static`` the quasi-static sweep of the static axle loads at the 
 :class:`QuasiStatic`), and the same with the midspan moment, with the deflection and moment
 extremes and the contact-force extremes (lift-off: a negative contact force).
 
-Two window sources feed the same extremes (:class:`Extremes`) and give the same rows
-(:class:`CrossingResult`, CSV columns :data:`CROSSING_COLUMNS`):
-
-- :class:`CrossingTracker` takes each vehicle's deck times from its kinematics, before it
-  arrives (the in-process :class:`~vbi_twin.core.stream.TrafficStream`): a window runs over
-  the steps ``floor(t_on / dt)`` to ``ceil((t_off + free_vibration) / dt)``.
-- :class:`ObservedCrossings` sees the axles on the deck step by step (the monitor node, which
-  only has the bridge's step blocks): from the first step with an axle on the deck to the first
-  step at least ``free_vibration`` (within half a step) after the last one.  A fault while a
-  crossing is open (a truck dropped, steps missing) *freezes* it: its values are those of the
-  steps before the fault, it is incomplete, and an incomplete crossing is never an exceedance.
-
-Both windows agree to a step at each end, so the 1+IM agree (the extremes lie inside).
+Two window sources feed the same extremes (:class:`Extremes`) and rows
+(:class:`CrossingResult`, CSV columns :data:`CROSSING_COLUMNS`): :class:`CrossingTracker` takes
+each vehicle's deck times from its kinematics before it arrives (the in-process
+:class:`~vbi_twin.core.stream.TrafficStream`; a window runs over the steps ``floor(t_on / dt)``
+to ``ceil((t_off + free_vibration) / dt)``);
+:class:`~vbi_twin.core.crossings_observed.ObservedCrossings` sees the axles on the deck step by
+step (the monitor).  The two windows agree to a step at each end, so their 1+IM agree.
 """
 
 from __future__ import annotations
