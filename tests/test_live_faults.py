@@ -313,3 +313,13 @@ def test_a_signal_stops_a_running_node_quietly(tmp_path, ros_domain_id, capfd, s
     err = capfd.readouterr().err
     assert 'Traceback' not in err and 'ERROR' not in err and 'Failed' not in err, err
     assert signal.getsignal(sig) is not None          # the handlers were put back
+
+
+def test_finished_crossing_topics_are_latched(monitor):
+    from rclpy.qos import DurabilityPolicy
+    from vbi_twin import topics as T
+    node = monitor(VbiConfig())
+    for pub, topic in ((node.pub_crossings, T.CROSSINGS),
+                       (node.pub_if_crossing, T.IMPACT_CROSSING)):
+        assert pub.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL, topic
+        assert T.OFFERED_QOS[topic] == T.LATCHED_QOS, topic
