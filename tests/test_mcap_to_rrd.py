@@ -42,7 +42,7 @@ def session(tmp_path_factory):
     cfg = with_overrides(VbiConfig(), {'deck.n_elements': 10, 'slab.n_elements': 4,
                                        'solver.free_vibration': 0.2})
     model = build_model(cfg)
-    res = simulate(cfg, model)
+    res = simulate(cfg, model, snapshot_every=1)
     path = tmp_path_factory.mktemp('session') / 'session.mcap'
     counts = write_session_mcap(path, res, model, extra=EXTRA)
     return path, counts, res, model
@@ -65,12 +65,13 @@ def test_to_rrd_values(session, tmp_path, capsys, caplog):
     assert rc == 0
     info = json.loads(capsys.readouterr().out)
     assert info['complete'] and info['decode_errors'] == 0
-    assert set(info['skipped']) == {'/vbi/other', '/vbi/slab1/midspan',
-                                    '/vbi/trucks/hl93/state'}
+    quiet = {'/vbi/trucks/hl93/state', '/vbi/trucks/truck/state', '/vbi/axles/next',
+             '/vbi/surface/slope'}  # twin topics that are not drawn
+    assert set(info['skipped']) == {'/vbi/other', '/vbi/slab1/midspan'} | quiet
     assert 'cannot read std_msgs/msg/String' in info['skipped']['/vbi/slab1/midspan']
     warned = ' '.join(r.getMessage() for r in caplog.records)
     assert 'skipping /vbi/other' in warned and 'skipping /vbi/slab1/midspan' in warned
-    assert '/vbi/trucks/hl93/state' not in warned  # a twin topic that is not drawn
+    assert not any(topic in warned for topic in quiet)
     assert info['used']['/my/deck_mid'] == 'midspan:mapped'
     d = read_rrd(out)
     n = counts['/vbi/axles']

@@ -45,7 +45,7 @@ def twin(tmp_path_factory):
     d = tmp_path_factory.mktemp('faults')
     cfg = small()
     model = build_model(cfg)
-    res = simulate(cfg, model)
+    res = simulate(cfg, model, snapshot_every=1)
     path = d / 'twin.mcap'
     counts = write_twin_session(path, model, res, log_start_ns=10**18,
                                 custom_data={CONFIG_KEY: dump_yaml(cfg)})

@@ -48,7 +48,7 @@ def run(tmp_path_factory):
     d = tmp_path_factory.mktemp('resim')
     cfg = small()
     model = build_model(cfg)
-    res = simulate(cfg, model)
+    res = simulate(cfg, model, snapshot_every=1)
     session = d / 'session.mcap'
     write_session_mcap(session, res, model)
     yaml_file = d / 'small.yaml'
@@ -184,7 +184,7 @@ def test_two_vehicles_rebuilt_from_positions_and_velocities(tmp_path, capsys):
     cfg = VbiConfig(deck=cfg.deck, slab=cfg.slab, soil=cfg.soil, vehicles=(hl93, sm),
                     profile=cfg.profile, solver=cfg.solver)
     model = build_model(cfg)
-    res = simulate(cfg, model)
+    res = simulate(cfg, model, snapshot_every=1)
     with_v = tmp_path / 'nodes_layout.mcap'
     write_twin_session(with_v, model, res, custom_data={CONFIG_KEY: dump_yaml(cfg)})
     without_v = tmp_path / 'positions_only.mcap'

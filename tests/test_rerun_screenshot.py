@@ -44,7 +44,7 @@ def test_headless_viewer_screenshot_shows_the_data(tmp_path):
     cfg = with_overrides(VbiConfig(), {'deck.n_elements': 10, 'slab.n_elements': 4,
                                        'solver.free_vibration': 0.2})
     model = build_model(cfg)
-    res = simulate(cfg, model)
+    res = simulate(cfg, model, snapshot_every=1)
     rrd = tmp_path / 'shot.rrd'
     sink, _ = view_result(res, model, rrd=rrd)
     sink.close()

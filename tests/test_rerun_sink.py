@@ -35,7 +35,7 @@ OVERRIDES = {'deck.n_elements': 10, 'slab.n_elements': 4, 'solver.free_vibration
 def run():
     cfg = with_overrides(VbiConfig(), OVERRIDES)
     model = build_model(cfg)
-    return cfg, model, simulate(cfg, model)
+    return cfg, model, simulate(cfg, model, snapshot_every=1)
 
 
 @pytest.fixture(scope='module')

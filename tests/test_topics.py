@@ -40,7 +40,7 @@ def test_twin_session_offers_the_nodes_qos(tmp_path):
     cfg = with_overrides(VbiConfig(), {'deck.n_elements': 6, 'slab.n_elements': 2,
                                        'solver.free_vibration': 0.0})
     model = build_model(cfg)
-    res = simulate(cfg, model)
+    res = simulate(cfg, model, snapshot_every=1)
     out = tmp_path / 'twin.mcap'
     write_twin_session(out, model, res)
     topics = Recording(out).topics

@@ -200,7 +200,7 @@ def cmd_view(args: argparse.Namespace) -> int:
     """Run one crossing in-process and stream it to rerun."""
     from vbi_twin.core.model import build_model
     from vbi_twin.core.simulate import simulate
-    from vbi_twin.io.rerun_sink import RerunSinkError, view_result
+    from vbi_twin.io.rerun_sink import RerunSinkError, shape_interval, view_result
     from vbi_twin.io.outputs import OutputPathError, check_output
     rrd = args.rrd
     if rrd is None and args.rerun_connect is None and not args.rerun_serve:
@@ -213,7 +213,7 @@ def cmd_view(args: argparse.Namespace) -> int:
             return 2
     cfg = config_from_args(args)
     model = build_model(cfg)
-    res = simulate(cfg, model)
+    res = simulate(cfg, model, snapshot_every=shape_interval(model.dt, args.shape_rate))
     t0 = time.perf_counter()
     try:
         sink, counts = view_result(res, model, rrd=rrd, connect=args.rerun_connect,

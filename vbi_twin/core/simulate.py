@@ -10,14 +10,17 @@ from typing import Any, Dict, Optional
 
 import numpy as np
 
-from vbi_twin.core import kernels
 from vbi_twin.core.config import VbiConfig
+from vbi_twin.core.drive import drive, initial_body_state, initial_state, Snapshots, State
 from vbi_twin.core.errors import DivergenceError, ResultError
 from vbi_twin.core.impact import impact_factor
 from vbi_twin.core.responses import quasi_static
 from vbi_twin.core.model import build_model, Model
 
 _LOG = logging.getLogger(__name__)
+
+__all__ = ['initial_body_state', 'require_result', 'Result', 'simulate', 'State',
+           'SUMMARY_KEYS']
 
 #: Keys of a run's summary, in order: :meth:`Result.summary`, ``vbi-twin crossing --json``,
 #: the monitor node's result and ``vbi-twin launch --json`` (the one list of them).
@@ -55,6 +58,8 @@ class Result:
         Coupling exchanges done (= steps for the staggered scheme).
     wall_s : float
         Wall time of the time stepping (s).
+    snapshots : Snapshots or None
+        The coupled state at the steps ``simulate(..., snapshot_every=N)`` kept.
 
     """
 
@@ -73,6 +78,7 @@ class Result:
     axle_vehicle: np.ndarray
     iterations: int
     wall_s: float
+    snapshots: Optional[Snapshots] = None
 
     @property
     def impact_factor(self) -> float:
@@ -109,19 +115,11 @@ class Result:
         return out
 
 
-def initial_body_state(model: Model) -> np.ndarray:
-    """Body states at t = 0: static equilibrium on the profile at the start positions."""
-    z = np.zeros((model.fleet.n_axles, 3))
-    pa = model.profile
-    for j in range(model.fleet.n_axles):
-        z[j, 0] = kernels.profile(pa.prof, pa.amp, pa.wn, pa.ph, float(model.fleet.kin[j, 0]))[0]
-    return z
-
-
 def simulate(cfg: VbiConfig, model: Optional[Model] = None, *,
-             body_offset: Optional[np.ndarray] = None) -> Result:
+             body_offset: Optional[np.ndarray] = None, initial: Optional[State] = None,
+             snapshot_every: int = 0) -> Result:
     """
-    Run one coupled crossing in-process with the compiled kernels.
+    Run one coupled crossing in-process with the compiled kernels (:func:`drive`).
 
     Parameters
     ----------
@@ -133,6 +131,12 @@ def simulate(cfg: VbiConfig, model: Optional[Model] = None, *,
         Initial body displacement (m, up +) added to the static equilibrium of each axle's
         body (e.g. suspension springs unloaded at t = 0), with the body acceleration
         ``-k_v offset / M_v`` that goes with it; the structures start at rest.
+    initial : State, optional
+        Start from this state (e.g. a snapshot of another run) instead of the rest state at
+        step 0; the result's rows are the steps ``initial.step .. n_steps``.
+    snapshot_every : int
+        Keep the coupled state at every step that is a multiple of it, and at the first and
+        the last step (:attr:`Result.snapshots`); 0 keeps none.
 
     Raises
     ------
@@ -141,63 +145,32 @@ def simulate(cfg: VbiConfig, model: Optional[Model] = None, *,
 
     """
     model = model or build_model(cfg)
-    sm = model.structure
-    asm = sm.asm
-    pa = model.profile
-    n = model.n_steps
-    nax = model.fleet.n_axles
-    u = np.zeros(asm.n_free)
-    v = np.zeros(asm.n_free)
-    a = np.zeros(asm.n_free)
-    z = initial_body_state(model)
-    wheel0 = z[:, 0].copy()             # the surface under each wheel at t = 0
-    if body_offset is not None:
-        off = np.asarray(body_offset, dtype=float)
-        veh = model.fleet.veh
-        z[:, 0] += off
-        # the consistent initial acceleration of a body released off its equilibrium
-        inter = (veh[:, 4] > 0) & (veh[:, 0] > 0)
-        z[inter, 2] = -veh[inter, 2] * off[inter] / veh[inter, 0]
+    if initial is not None and body_offset is not None:
+        raise ValueError('give an initial state or a body offset, not both')
+    state = initial if initial is not None else initial_state(model, body_offset)
+    n, k0 = model.n_steps, int(state.step)
     probes = np.array([(x, side, 0) for x, side in model.probes]
                       + [(model.deck_mid, -1, 2), (model.deck_mid, 1, 2)], dtype=float)
-    rec_n, rec_d, rec_w = kernels.record_operators(asm.geo, asm.edofs, probes)
-    out_rec = np.zeros((n + 1, probes.shape[0]))
-    out_x = np.zeros((n + 1, nax))
-    out_f = np.zeros((n + 1, nax))
-    out_z = np.zeros((n + 1, nax))
-    out_s = np.zeros((n + 1, nax))
-    x0 = np.zeros(nax)
-    kernels.kinematics(model.fleet.kin, 0.0, x0, np.zeros(nax))
-    out_x[0] = x0
-    out_f[0] = model.fleet.static_loads
-    out_z[0] = z[:, 0]
-    out_s[0] = wheel0
     sv = cfg.solver
     t0 = time.perf_counter()
-    common = (asm.geo, asm.edofs, pa.prof, pa.amp, pa.wn, pa.ph, pa.kinks, sm.m_kernel,
-              sm.c_kernel, sm.k_eff_kernel, sm.nm, model.fleet.veh, model.fleet.kin, u, v, a, z)
-    outs = (out_x[1:], out_f[1:], out_z[1:], out_s[1:], out_rec[1:])
-    if sv.coupling == 'block':
-        done, iters = kernels.run_block_steps(*common, out_f[0].copy(), 0, n, sv.block_steps,
-                                              rec_n, rec_d, rec_w, *outs)
-    else:
-        done, iters = kernels.run_steps(*common, 0, n, sv.coupling == 'iterated',
-                                        sv.tolerance, sv.max_iterations, rec_n, rec_d, rec_w,
-                                        *outs)
+    run = drive(model, sv, state, probes, snapshot_every)
     wall = time.perf_counter() - t0
-    if done < n:
+    if run.done < n - k0:
+        done = k0 + run.done
         raise DivergenceError(f'the state became non-finite at step {done} '
                               f'(t = {done * sv.dt:.4f} s)')
     n_probes = model.probes.shape[0]
+    out_rec = run.rec
     out_mom = 0.5 * model.deck_ei * (out_rec[:, n_probes] + out_rec[:, n_probes + 1])
     out_probe = out_rec[:, :n_probes]
-    ws, ms = quasi_static(model, out_x)
-    t = np.arange(n + 1) * sv.dt
-    slabs = [out_probe[:, k] if k < n_probes else np.zeros(n + 1) for k in (1, 2)]
-    _LOG.debug('simulated %d steps in %.3f s (%.1f x real time)', n, wall,
-               n * sv.dt / wall if wall > 0 else math.inf)
-    return Result(cfg, t, out_x, out_f, out_z, out_s, out_probe[:, 0].copy(), ws, out_mom, ms,
-                  slabs[0].copy(), slabs[1].copy(), model.fleet.vehicle, iters, wall)
+    ws, ms = quasi_static(model, run.x)
+    t = np.arange(k0, n + 1) * sv.dt
+    slabs = [out_probe[:, k] if k < n_probes else np.zeros(len(t)) for k in (1, 2)]
+    _LOG.debug('simulated %d steps in %.3f s (%.1f x real time)', n - k0, wall,
+               (n - k0) * sv.dt / wall if wall > 0 else math.inf)
+    return Result(cfg, t, run.x, run.f, run.body, run.wheel, out_probe[:, 0].copy(), ws,
+                  out_mom, ms, slabs[0].copy(), slabs[1].copy(), model.fleet.vehicle,
+                  run.iterations, wall, run.snapshots)
 
 
 def require_result(res: Result) -> Result:

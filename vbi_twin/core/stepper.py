@@ -177,12 +177,27 @@ class BridgeStepper:
 
     def shape(self, name: str, n_points: int = 0) -> tuple:
         """Deflected shape of structure ``name``: ``(x, w)`` at its nodes (or ``n_points``)."""
-        x0, x1 = self.sm.span(name)
-        i = self.sm.asm.index(name)
-        n = n_points or int(self.sm.asm.geo[i, 2]) + 1
-        xs = np.linspace(x0, x1, n)
-        side = [1] * (n - 1) + [-1]
-        return xs, np.array([self.displacement_at(x, s) for x, s in zip(xs, side)])
+        return deflected_shape(self.sm, name, self.u, n_points)
+
+
+def deflected_shape(structure: StructuralModel, name: str, u: np.ndarray, n_points: int = 0
+                    ) -> tuple:
+    """
+    Deflected shape of structure ``name`` for the displacement ``u`` of the free DOFs.
+
+    Returns ``(x, w)``: road coordinates (m) of its nodes (or of ``n_points`` points evenly
+    spaced over its span) and the displacement there (m, up +); the last point is read from
+    the structure itself, not from its right neighbour.
+    """
+    asm = structure.asm
+    x0, x1 = structure.span(name)
+    n = n_points or int(asm.geo[asm.index(name), 2]) + 1
+    xs = np.linspace(x0, x1, n)
+    b = _Buffers().args()
+    u = np.ascontiguousarray(u, dtype=float)
+    w = [float(kernels.sample(asm.geo, asm.edofs, u, float(x), 0.0, 1 if i < n - 1 else -1, 0,
+                              *b)) for i, x in enumerate(xs)]
+    return xs, np.array(w)
 
 
 class FleetStepper:

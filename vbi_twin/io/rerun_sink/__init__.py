@@ -40,10 +40,10 @@ from vbi_twin.io.rerun_sink.sink import open_sink, RerunSink  # noqa: F401
 from vbi_twin.io.rerun_sink.viewer import (  # noqa: F401
     disable_viewer_analytics, rerun_binary, RerunSinkError)
 from vbi_twin.io.rerun_sink.whole_run import (  # noqa: F401
-    axle_labels, log_result, running_impact_factor, sample_shapes, static_reference,
-    view_result)
+    axle_labels, log_result, running_impact_factor, sample_shapes, shape_interval,
+    static_reference, view_result)
 
 __all__ = ['AASHTO_LIMIT', 'CorridorLayout', 'RerunSink', 'RerunSinkError', 'TIMELINE',
            'auto_exaggeration', 'axle_labels', 'disable_viewer_analytics', 'log_result',
            'make_blueprint', 'open_sink', 'rerun_binary', 'running_impact_factor',
-           'sample_shapes', 'static_reference', 'view_result']
+           'sample_shapes', 'shape_interval', 'static_reference', 'view_result']

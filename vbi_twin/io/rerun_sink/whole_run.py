@@ -29,19 +29,17 @@ def running_impact_factor(dyn: np.ndarray, static: np.ndarray, threshold: float 
     return out
 
 
-def sample_shapes(model: Any, every: int, n_steps: Optional[int] = None) -> Dict[str, Any]:
-    """
-    Re-run a model with :class:`~vbi_twin.core.stepper.CoupledStepper` and sample its state.
+def shape_interval(dt: float, shape_rate_hz: float) -> int:
+    """Return the steps between two deflected shapes drawn at ``shape_rate_hz`` (>= 1)."""
+    return max(1, int(round(1.0 / (float(shape_rate_hz) * float(dt)))))
 
-    Parameters
-    ----------
-    model : Model
-        The built model (the staggered scheme: shapes of an ``iterated`` run are those of the
-        staggered run, which differ by the coupling error only).
-    every : int
-        Sample every ``every`` steps (and at the last step).
-    n_steps : int, optional
-        Steps to run (default ``model.n_steps``).
+
+def sample_shapes(model: Any, result: Any, every: int) -> Dict[str, Any]:
+    """
+    Deflected shapes and axle points of a run at every ``every``-th step (and the last).
+
+    Read from ``result``'s snapshots (``simulate(..., snapshot_every=N)`` with ``N``
+    dividing ``every``).
 
     Returns
     -------
@@ -49,32 +47,27 @@ def sample_shapes(model: Any, every: int, n_steps: Optional[int] = None) -> Dict
         ``t`` (n,), ``shapes`` {name: (x, [w_k])}, ``axle_x`` (n, nax), ``axle_w`` (n, nax)
         (surface under each axle, m).
 
+    Raises
+    ------
+    ValueError
+        If ``result`` has no snapshots of these steps.
+
     """
-    from vbi_twin.core.stepper import CoupledStepper
-    n_steps = int(model.n_steps if n_steps is None else n_steps)
-    every = max(1, int(every))
-    cs = CoupledStepper(model)
+    from vbi_twin.core.stepper import deflected_shape
+    snaps = result.snapshots
+    if snaps is None:
+        raise ValueError('the result has no snapshots: simulate it with snapshot_every='
+                         f'{every} to draw its deflected shapes')
+    rows = snaps.rows(every)
+    steps = snaps.steps[rows]
+    r = steps - int(snaps.steps[0])
     names = [n for n in STRUCTURES if model.structure.has(n)]
-    xs: Dict[str, np.ndarray] = {}
-    ws: Dict[str, List[np.ndarray]] = {n: [] for n in names}
-    ts, ax, aw = [], [], []
-
-    def sample() -> None:
-        ts.append(cs.t)
-        for n in names:
-            x, w = cs.bridge.shape(n)
-            xs.setdefault(n, x)
-            ws[n].append(w)
-        ax.append(np.array(cs.x, dtype=float))
-        aw.append(np.array(cs.surf[:, 0], dtype=float))
-
-    sample()
-    for k in range(1, n_steps + 1):
-        cs.step()
-        if k % every == 0 or k == n_steps:
-            sample()
-    return {'t': np.array(ts), 'shapes': {n: (xs[n], ws[n]) for n in names},
-            'axle_x': np.array(ax), 'axle_w': np.array(aw)}
+    shapes = {}
+    for n in names:
+        pairs = [deflected_shape(model.structure, n, snaps.u[i]) for i in rows]
+        shapes[n] = (pairs[0][0], [w for _, w in pairs])
+    return {'t': np.asarray(result.t)[r], 'shapes': shapes,
+            'axle_x': np.asarray(result.x)[r], 'axle_w': np.asarray(result.wheel)[r]}
 
 
 def static_reference(model: Any, samples: int = 400) -> float:
@@ -111,7 +104,7 @@ def log_result(sink: RerunSink, result: Any, model: Any = None, *,
 
     Histories at every step (midspans, contact forces, running 1+IM), the crossing's 1+IM at
     the end, and (``with_shapes``) deflected shapes and axle points at ``shape_rate_hz``
-    re-computed with the stepper.  Returns the rows logged per kind.
+    from ``result``'s snapshots (:func:`sample_shapes`).  Returns the rows logged per kind.
     """
     from vbi_twin.core.model import build_model
     model = model if model is not None else build_model(result.config)
@@ -137,8 +130,7 @@ def log_result(sink: RerunSink, result: Any, model: Any = None, *,
     sink.log_crossing(ifac, ', '.join(model.fleet.names))
     counts['crossing'] = 1
     if with_shapes:
-        every = max(1, int(round(1.0 / (shape_rate_hz * model.dt))))
-        s = sample_shapes(model, every, len(t) - 1)
+        s = sample_shapes(model, result, shape_interval(model.dt, shape_rate_hz))
         counts['shapes'] = 0
         for n, (x, w) in s['shapes'].items():
             counts['shapes'] += sink.series_shapes(n, s['t'], [x] * len(w), w)

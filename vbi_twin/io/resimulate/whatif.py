@@ -243,7 +243,7 @@ def resimulate(path: Union[str, Path], *, config: Optional[VbiConfig] = None,
     model_b = build_model(cfg_before)
     res_b = simulate(cfg_before, model_b)
     model_a = build_model(cfg_after)
-    res_a = simulate(cfg_after, model_a)
+    res_a = simulate(cfg_after, model_a, snapshot_every=1 if record is not None else 0)
     vdicts, notes = [], []
     for rv, inf, vc in zip(recorded, info, vehicles):
         d = rv.to_dict()

@@ -1,0 +1,334 @@
+"""
+The coupled time-step loop of one process: a model run from a state, with snapshots.
+
+:func:`drive` is the one driver :func:`vbi_twin.core.simulate.simulate` is built on.  It runs
+the model from a :class:`State` (step 0 at rest, or any recorded state) to its last step with
+the scheme of ``solver.coupling`` and returns the per-step outputs; with ``snapshot_every``
+it also keeps the whole coupled state (:class:`Snapshots`) at every ``snapshot_every``-th
+step, so that the viewer and the session writers read deflected shapes, velocities and body
+states from the run instead of stepping the model again.
+
+Without snapshots the run is one call of the compiled loop (:func:`kernels.run_steps` or
+:func:`kernels.run_block_steps`).  With snapshots, the staggered and block schemes take their
+blocks with the kernels the bridge and truck nodes call (:func:`kernels.predict_surfaces`,
+:func:`kernels.vehicle_steps`, :func:`kernels.structure_steps`; the staggered scheme is the
+block scheme with ``K = 1``), one step at a time within a block, which gives the numbers of
+the compiled loop; the iterated scheme runs the compiled loop one step at a time.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import List, Optional, Tuple
+
+import numpy as np
+
+from vbi_twin.core import kernels
+from vbi_twin.core.config import SolverConfig
+from vbi_twin.core.jit import kernel
+from vbi_twin.core.model import Model
+
+
+@dataclass(frozen=True)
+class State:
+    """
+    The coupled state at the end of step :attr:`step` (time ``step * dt``).
+
+    Attributes
+    ----------
+    step : int
+        Steps taken (0 at the start of the run).
+    u, v, a : ndarray (n_free,)
+        Structural displacement (m, rad), velocity and acceleration of the free DOFs.
+    z : ndarray (n_axles, 3)
+        Body displacement from static equilibrium (m, up +), velocity and acceleration.
+    f : ndarray (n_axles,)
+        Contact forces (N, compression +) of the step; the static loads at the start.  The
+        block coupling holds them over the next block.
+    surf : ndarray (n_axles, 4)
+        Surface state ``(s, ds/dt, d2s/dt2, ds/dx)`` under each axle that the step was taken
+        on (for the iterated scheme: at the converged structural state); at the start only
+        ``s`` (the road profile under the wheels) is set.
+
+    """
+
+    step: int
+    u: np.ndarray
+    v: np.ndarray
+    a: np.ndarray
+    z: np.ndarray
+    f: np.ndarray
+    surf: np.ndarray
+
+
+def initial_body_state(model: Model) -> np.ndarray:
+    """Body states at t = 0: static equilibrium on the profile at the start positions."""
+    z = np.zeros((model.fleet.n_axles, 3))
+    pa = model.profile
+    for j in range(model.fleet.n_axles):
+        z[j, 0] = kernels.profile(pa.prof, pa.amp, pa.wn, pa.ph, float(model.fleet.kin[j, 0]))[0]
+    return z
+
+
+def initial_state(model: Model, body_offset: Optional[np.ndarray] = None) -> State:
+    """
+    Return the state at step 0: structures at rest, bodies in static equilibrium on the profile.
+
+    ``body_offset`` (m, up +, one per axle) is added to the bodies' equilibrium (e.g.
+    suspension springs unloaded at t = 0), with the body acceleration ``-k_v offset / M_v``
+    of a body released off its equilibrium.
+    """
+    n = model.structure.asm.n_free
+    nax = model.fleet.n_axles
+    z = initial_body_state(model)
+    surf = np.zeros((nax, 4))
+    surf[:, 0] = z[:, 0]
+    if body_offset is not None:
+        off = np.asarray(body_offset, dtype=float)
+        veh = model.fleet.veh
+        z[:, 0] += off
+        inter = (veh[:, 4] > 0) & (veh[:, 0] > 0)
+        z[inter, 2] = -veh[inter, 2] * off[inter] / veh[inter, 0]
+    return State(0, np.zeros(n), np.zeros(n), np.zeros(n), z,
+                 np.array(model.fleet.static_loads, dtype=float), surf)
+
+
+@dataclass(frozen=True)
+class Snapshots:
+    """
+    The coupled state at chosen steps of a run: row ``i`` is the :class:`State` at ``steps[i]``.
+
+    Attributes
+    ----------
+    steps : ndarray (m,) of int
+        The steps, increasing: the run's first step, every multiple of the interval, the last.
+    u, v, a : ndarray (m, n_free)
+    z : ndarray (m, n_axles, 3)
+    f : ndarray (m, n_axles)
+    surf : ndarray (m, n_axles, 4)
+        As the fields of :class:`State`.
+
+    """
+
+    steps: np.ndarray
+    u: np.ndarray
+    v: np.ndarray
+    a: np.ndarray
+    z: np.ndarray
+    f: np.ndarray
+    surf: np.ndarray
+
+    def state(self, i: int) -> State:
+        """Return row ``i`` as a :class:`State` (copies)."""
+        return State(int(self.steps[i]), self.u[i].copy(), self.v[i].copy(), self.a[i].copy(),
+                     self.z[i].copy(), self.f[i].copy(), self.surf[i].copy())
+
+    def rows(self, every: int) -> np.ndarray:
+        """
+        Rows of the steps that are multiples of ``every``, and of the last step.
+
+        Raises
+        ------
+        ValueError
+            If the snapshots do not hold all of them (taken at a coarser interval).
+
+        """
+        every = max(1, int(every))
+        k0, k1 = int(self.steps[0]), int(self.steps[-1])
+        want = [k for k in range(-(-k0 // every) * every, k1 + 1, every)]
+        if not want or want[-1] != k1:
+            want.append(k1)
+        index = {int(k): i for i, k in enumerate(self.steps)}
+        missing = [k for k in want if k not in index]
+        if missing:
+            raise ValueError(f'the run has no snapshot of step {missing[0]}: simulate it with '
+                             f'a snapshot interval that divides {every}')
+        return np.array([index[k] for k in want], dtype=np.int64)
+
+
+@dataclass(frozen=True)
+class Run:
+    """
+    Outputs of :func:`drive`; row 0 is the initial state, row ``i`` the step ``k0 + i``.
+
+    Attributes
+    ----------
+    x, f, body, wheel : ndarray (m + 1, n_axles)
+        Axle positions (m), contact forces (N), body and wheel displacements (m).
+    rec : ndarray (m + 1, n_probes)
+        The probes' responses.
+    done : int
+        Steps taken; fewer than ``m`` when the state became non-finite.
+    iterations : int
+        Coupling exchanges.
+    snapshots : Snapshots or None
+        With ``snapshot_every``.
+
+    """
+
+    x: np.ndarray
+    f: np.ndarray
+    body: np.ndarray
+    wheel: np.ndarray
+    rec: np.ndarray
+    done: int
+    iterations: int
+    snapshots: Optional[Snapshots]
+
+
+@kernel
+def _record(rec_n, rec_d, rec_w, u, out):
+    """Write the probes' responses of the displacement ``u`` to ``out`` (as the loops do)."""
+    for p in range(rec_n.shape[0]):
+        acc = 0.0
+        for i in range(rec_n[p]):
+            acc += rec_w[p, i] * u[rec_d[p, i]]
+        out[p] = acc
+
+
+class _Keeper:
+    """The snapshots of a run, taken at the due steps."""
+
+    def __init__(self, every: int, last: int) -> None:
+        self.every = int(every)
+        self.last = int(last)
+        self.rows: List[Tuple] = []
+
+    def due(self, k: int) -> bool:
+        return k % self.every == 0 or k == self.last
+
+    def take(self, k: int, u: np.ndarray, v: np.ndarray, a: np.ndarray, z: np.ndarray,
+             f: np.ndarray, surf: np.ndarray) -> None:
+        self.rows.append((k, u.copy(), v.copy(), a.copy(), z.copy(), f.copy(), surf.copy()))
+
+    def snapshots(self) -> Snapshots:
+        cols = list(zip(*self.rows))
+        return Snapshots(np.array(cols[0], dtype=np.int64), *(np.array(c) for c in cols[1:]))
+
+
+def drive(model: Model, solver: SolverConfig, state: State, probes: np.ndarray,
+          snapshot_every: int = 0) -> Run:
+    """
+    Run ``model`` from ``state`` to its last step with ``solver``'s coupling scheme.
+
+    Parameters
+    ----------
+    model : Model
+        The built model; it is not changed.
+    solver : SolverConfig
+        ``coupling`` (staggered, block with ``block_steps``, iterated with ``tolerance``
+        and ``max_iterations``).  Its ``dt`` is the model's.
+    state : State
+        The state to start from (not changed); blocks of the block coupling start there.
+    probes : ndarray (n_probes, 3)
+        ``(x, side, order)`` of the recorded responses (:func:`kernels.record_operators`).
+    snapshot_every : int
+        Keep the state at every step that is a multiple of it (and at the first and last
+        step); 0 keeps none.
+
+    """
+    sm, asm, pa, fleet = model.structure, model.structure.asm, model.profile, model.fleet
+    k0, n = int(state.step), int(model.n_steps)
+    if not 0 <= k0 <= n:
+        raise ValueError(f'the initial state is at step {k0}, outside the run (0..{n})')
+    m = n - k0
+    nax = fleet.n_axles
+    u, v, a, z = (np.array(s, dtype=float) for s in (state.u, state.v, state.a, state.z))
+    f_hold = np.array(state.f, dtype=float)
+    rec_n, rec_d, rec_w = kernels.record_operators(asm.geo, asm.edofs, probes)
+    out_x, out_f, out_z, out_s = (np.zeros((m + 1, nax)) for _ in range(4))
+    out_rec = np.zeros((m + 1, probes.shape[0]))
+    xdot = np.zeros(nax)
+    kernels.kinematics(fleet.kin, k0 * solver.dt, out_x[0], xdot)
+    out_f[0], out_z[0], out_s[0] = f_hold, z[:, 0], state.surf[:, 0]
+    _record(rec_n, rec_d, rec_w, u, out_rec[0])
+    common = (asm.geo, asm.edofs, pa.prof, pa.amp, pa.wn, pa.ph, pa.kinks, sm.m_kernel,
+              sm.c_kernel, sm.k_eff_kernel, sm.nm, fleet.veh, fleet.kin, u, v, a, z)
+    rec = (rec_n, rec_d, rec_w)
+    keep = None
+    if snapshot_every > 0:
+        keep = _Keeper(snapshot_every, n)
+        keep.take(k0, u, v, a, z, f_hold, state.surf)
+    outs = (out_x, out_f, out_z, out_s, out_rec)
+    if keep is None:
+        done, iters = _compiled(common, solver, f_hold, k0, m, rec, outs)
+    elif solver.coupling == 'iterated':
+        done, iters = _iterated_steps(common, solver, k0, m, rec, outs, keep)
+    else:
+        k = solver.block_steps if solver.coupling == 'block' else 1
+        done, iters = _block_steps(common, k, f_hold, k0, m, rec, outs, keep)
+    snaps = keep.snapshots() if keep is not None else None
+    return Run(out_x, out_f, out_z, out_s, out_rec, done, iters, snaps)
+
+
+def _compiled(common: tuple, solver: SolverConfig, f_hold: np.ndarray, k0: int, m: int,
+              rec: tuple, outs: tuple) -> Tuple[int, int]:
+    """Run all steps in one call of the compiled loop."""
+    rows = tuple(o[1:] for o in outs)
+    if solver.coupling == 'block':
+        return kernels.run_block_steps(*common, f_hold, k0, m, solver.block_steps, *rec, *rows)
+    return kernels.run_steps(*common, k0, m, solver.coupling == 'iterated', solver.tolerance,
+                             solver.max_iterations, *rec, *rows)
+
+
+def _block_steps(common: tuple, block: int, f_hold: np.ndarray, k0: int, m: int, rec: tuple,
+                 outs: tuple, keep: _Keeper) -> Tuple[int, int]:
+    """Run blocks of ``block`` steps with the nodes' kernels, keeping the due states."""
+    geo, edofs, prof, amp, wn, ph, kinks, mt, ct, ut, nm, veh, kin, u, v, a, z = common
+    out_x, out_f, out_z, out_s, out_rec = outs
+    nax, n_free, dt = veh.shape[0], u.shape[0], float(nm[6])
+    xs, xds, fs, zs = (np.zeros((block, nax)) for _ in range(4))
+    surfs = np.zeros((block, nax, 4))
+    us, vs = np.zeros((1, n_free)), np.zeros((1, n_free))
+    xprev = np.zeros(nax)
+    kernels.kinematics(kin, k0 * dt, xprev, np.zeros(nax))
+    k, exchanges = 0, 0
+    while k < m:
+        mb = min(block, m - k)
+        for j in range(mb):
+            kernels.kinematics(kin, (k0 + k + j + 1) * dt, xs[j], xds[j])
+        kernels.predict_surfaces(geo, edofs, prof, amp, wn, ph, kinks, mt, ct, ut, nm, u, v, a,
+                                 xs[:mb], xds[:mb], xprev, f_hold, surfs[:mb])
+        exchanges += 1
+        for j in range(mb):
+            kernels.vehicle_steps(veh, z, surfs[j:j + 1], nm, fs[j:j + 1], zs[j:j + 1])
+            kernels.structure_steps(geo, edofs, prof[4], mt, ct, ut, nm, u, v, a, xs[j:j + 1],
+                                    fs[j:j + 1], us, vs)
+            r = k + j + 1
+            out_x[r], out_f[r], out_z[r], out_s[r] = xs[j], fs[j], zs[j], surfs[j, :, 0]
+            _record(*rec, u, out_rec[r])
+            if not (np.all(np.isfinite(u)) and np.all(np.isfinite(fs[j]))):
+                return r, exchanges
+            if keep.due(k0 + r):
+                keep.take(k0 + r, u, v, a, z, fs[j], surfs[j])
+        xprev[:] = xs[mb - 1]
+        f_hold[:] = fs[mb - 1]
+        k += mb
+    return m, exchanges
+
+
+def _iterated_steps(common: tuple, solver: SolverConfig, k0: int, m: int, rec: tuple,
+                    outs: tuple, keep: _Keeper) -> Tuple[int, int]:
+    """Run the iterated scheme one compiled step at a time, keeping the due states."""
+    geo, edofs, prof, amp, wn, ph, kinks, _, _, _, nm, _, kin, u, v, a, z = common
+    nax = kin.shape[0]
+    dt = float(nm[6])
+    surf = np.zeros((nax, 4))
+    xdot, xprev = np.zeros(nax), np.zeros(nax)
+    buf = (np.zeros(kernels.MAXW, dtype=np.int64), np.zeros(kernels.MAXW), np.zeros(4),
+           np.zeros(4))
+    iters = 0
+    for r in range(1, m + 1):
+        _, it = kernels.run_steps(*common, k0 + r - 1, 1, True, solver.tolerance,
+                                  solver.max_iterations, *rec, *(o[r:r + 1] for o in outs))
+        iters += it
+        if not (np.all(np.isfinite(u)) and np.all(np.isfinite(outs[1][r]))):
+            return r, iters
+        if keep.due(k0 + r):
+            x = outs[0][r]
+            kernels.kinematics(kin, (k0 + r) * dt, xprev, xdot)
+            xprev[:] = outs[0][r - 1]
+            kernels.surface(geo, edofs, prof, amp, wn, ph, kinks, u, v, a, x, xdot, xprev, dt,
+                            surf, *buf)
+            keep.take(k0 + r, u, v, a, z, outs[1][r], surf)
+    return m, iters
