@@ -6,7 +6,8 @@ import numpy as np
 
 from vbi_twin.core.engagement import corridor_extent, engaged_vehicles, MARGIN
 from vbi_twin.core.model import build_model
-from vbi_twin.core.stepper import BridgeStepper, CoupledStepper
+from vbi_twin.core.simulate import simulate
+from vbi_twin.core.stepper import BridgeStepper
 from vbi_twin.io.config import load_config
 
 CASE = Path(__file__).resolve().parents[1] / 'config' / 'la_son_tuy_loan.yaml'
@@ -36,10 +37,10 @@ def test_engaged_only_near_the_corridor():
 def test_road_alone_equals_the_bridge_off_the_corridor():
     cfg = load_config(CASE, ['profile.kind=iso8608', 'profile.iso_class=C'])
     model = build_model(cfg)
-    run = CoupledStepper(model)
-    for _ in range(900):        # the truck on the deck: the structures are deflected
-        run.step()
-    bridge = run.bridge
+    snaps = simulate(cfg, model, snapshot_every=900).snapshots
+    state = snaps.state(int(np.flatnonzero(snaps.steps == 900)[0]))
+    bridge = BridgeStepper(model.structure, model.profile)   # the truck on the deck at 900
+    bridge.u, bridge.v, bridge.a = state.u, state.v, state.a
     assert np.max(np.abs(bridge.u)) > 1e-4
     road = BridgeStepper(model.structure, model.profile)
     ext = corridor_extent(model.structure)

@@ -16,7 +16,7 @@ from vbi_twin.core.config import (AxleConfig, ProfileConfig, SlabConfig, SolverC
 from vbi_twin.core.errors import DivergenceError
 from vbi_twin.core.model import build_model
 from vbi_twin.core.simulate import simulate
-from vbi_twin.core.stepper import CoupledStepper
+from vbi_twin.core.stepper import BridgeStepper, FleetStepper
 from vbi_twin.core.vehicles import HL93_AXLES
 
 
@@ -99,11 +99,14 @@ def test_stepper_reproduces_compiled_driver_and_iterated_scheme_agrees():
     cfg = dataclasses.replace(_case(free_vibration=0.3), slab=SlabConfig(length=4.0))
     model = build_model(cfg)
     res = simulate(cfg, model)
-    cs = CoupledStepper(model)
-    w = [0.0]
-    for _ in range(model.n_steps):
-        cs.step()
-        w.append(cs.bridge.displacement_at(model.deck_mid))
+    br = BridgeStepper(model.structure, model.profile)
+    fl = FleetStepper(model.fleet, model.structure.nm, model.profile)
+    w, x_prev = [0.0], fl.kinematics(0.0)[0]
+    for k in range(1, model.n_steps + 1):   # the staggered step of the nodes
+        x, xd = fl.kinematics(k * model.dt)
+        br.step(x, fl.step(br.surface(x, xd, x_prev)))
+        w.append(br.displacement_at(model.deck_mid))
+        x_prev = x
     assert np.max(np.abs(np.array(w) - res.deck_mid)) <= 1e-12 * np.max(np.abs(res.deck_mid))
     it = simulate(dataclasses.replace(cfg, solver=dataclasses.replace(cfg.solver,
                                                                       coupling='iterated')))
@@ -134,9 +137,9 @@ def test_block_steppers_reproduce_the_compiled_block_driver():
                               slab=SlabConfig(length=4.0))
     model = build_model(cfg)
     res = simulate(cfg, model)
-    cs = CoupledStepper(model)
-    br, fl = cs.bridge, cs.fleet
-    x_prev, f_hold = cs.x, model.fleet.static_loads.copy()
+    br = BridgeStepper(model.structure, model.profile)
+    fl = FleetStepper(model.fleet, model.structure.nm, model.profile)
+    x_prev, f_hold = fl.kinematics(0.0)[0], model.fleet.static_loads.copy()
     w, k = [0.0], 0
     while k < model.n_steps:
         kin = [fl.kinematics((k + j) * model.dt)

@@ -3,19 +3,14 @@
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import sys
 import time
-from typing import Optional
 
 import numpy as np
 
 from vbi_twin.commands.common import add_config_args, config_from_args, config_json, print_json
-from vbi_twin.core import kernels
-from vbi_twin.core.config import VbiConfig
-from vbi_twin.core.jit import compile_misses
 from vbi_twin.core.model import build_model, Model
-from vbi_twin.core.simulate import require_result, simulate
+from vbi_twin.core.simulate import require_result, simulate, warm_up
 from vbi_twin.io.config import dump_yaml
 from vbi_twin.io.describe import describe
 from vbi_twin.io.histories import write_histories
@@ -68,31 +63,12 @@ def cmd_config(args: argparse.Namespace) -> int:
     return 0
 
 
-def warm_up(cfg: VbiConfig, model: Optional[Model] = None) -> Optional[float]:
-    """
-    Run the compiled kernels of ``cfg``'s coupling on a two-step run of its model.
-
-    A timed run that follows then measures the stepping alone.
-
-    Returns
-    -------
-    float or None
-        Seconds spent when numba compiled kernels (the first run after an install or a change
-        of the kernels), None when its on-disk cache had them all.
-
-    """
-    short = dataclasses.replace(model or build_model(cfg), n_steps=2)
-    before = compile_misses(kernels)
-    t0 = time.perf_counter()
-    simulate(cfg, short)
-    wall = time.perf_counter() - t0
-    return wall if compile_misses(kernels) > before else None
-
-
-def _compile_note(seconds: Optional[float]) -> str:
-    if seconds is None:
+def _compile_note(model: Model) -> str:
+    """Warm the kernels up for ``model``; say so when numba compiled them, else ''."""
+    warm = warm_up(model)
+    if not warm.compiled:
         return ''
-    return (f'compiled the numba kernels in {seconds:.1f} s (once after an install; '
+    return (f'compiled the numba kernels in {warm.seconds:.1f} s (once after an install; '
             'not part of the run time below)')
 
 
@@ -102,7 +78,7 @@ def cmd_crossing(args: argparse.Namespace) -> int:
     if args.out:
         check_output_dir('--out', args.out)
     m = build_model(cfg)
-    note = _compile_note(warm_up(cfg, m))
+    note = _compile_note(m)
     res = require_result(simulate(cfg, m))
     summary = res.summary()
     if args.out:
@@ -182,7 +158,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
     """Time the crossing (compiled kernels warmed up first)."""
     cfg = config_from_args(args)
     model = build_model(cfg)
-    note = _compile_note(warm_up(cfg, model))
+    note = _compile_note(model)
     if note:
         sys.stdout.write(note + '\n')
     require_result(simulate(cfg, model))

@@ -544,14 +544,11 @@ def warm_kernels(cfg: VbiConfig, args: argparse.Namespace) -> None:
     (15-30 s alone, 45 s for three processes on two cores); from the cache they load in
     milliseconds.
     """
-    from vbi_twin.core import kernels
-    from vbi_twin.core.jit import compile_misses
     from vbi_twin.core.model import build_model
-    from vbi_twin.core.stepper import warm_up
-    before = compile_misses(kernels)
-    wall = warm_up(build_model(cfg))
-    if compile_misses(kernels) > before:
-        _status(args, f'compiled the numerical kernels in {wall:.1f} s (once per install)')
+    from vbi_twin.core.simulate import warm_up
+    warm = warm_up(build_model(cfg))
+    if warm.compiled:
+        _status(args, f'compiled the numerical kernels in {warm.seconds:.1f} s (once per install)')
 
 
 def cmd_launch(args: argparse.Namespace) -> int:

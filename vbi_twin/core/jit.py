@@ -32,16 +32,17 @@ def kernel(fn: Callable) -> Callable:
     return numba.njit(cache=True, nogil=True)(fn)
 
 
-def compile_misses(module: ModuleType) -> int:
+def compile_misses(*modules: ModuleType) -> int:
     """
-    Kernel signatures of ``module`` that numba compiled in this process (not from its cache).
+    Kernel signatures of ``modules`` that numba compiled in this process (not from its cache).
 
     0 when numba is off.  Compare the count before and after a first call to tell whether the
     call compiled kernels (seconds) or loaded them from the on-disk cache (milliseconds).
     """
     total = 0
-    for obj in vars(module).values():
-        misses = getattr(getattr(obj, 'stats', None), 'cache_misses', None)
-        if misses is not None:
-            total += sum(misses.values())
+    for module in modules:
+        for obj in vars(module).values():
+            misses = getattr(getattr(obj, 'stats', None), 'cache_misses', None)
+            if misses is not None:
+                total += sum(misses.values())
     return total

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 import logging
 import math
@@ -20,7 +21,7 @@ from vbi_twin.core.model import build_model, Model
 _LOG = logging.getLogger(__name__)
 
 __all__ = ['initial_body_state', 'require_result', 'Result', 'simulate', 'State',
-           'SUMMARY_KEYS']
+           'SUMMARY_KEYS', 'warm_up', 'WarmUp']
 
 #: Keys of a run's summary, in order: :meth:`Result.summary`, ``vbi-twin crossing --json``,
 #: the monitor node's result and ``vbi-twin launch --json`` (the one list of them).
@@ -200,3 +201,61 @@ def require_result(res: Result) -> Result:
         verb = 'are' if len(bad) > 1 else 'is'
         raise ResultError(f'{" and ".join(bad)} {verb} not finite after {steps} steps ({why})')
     return res
+
+
+@dataclass(frozen=True)
+class WarmUp:
+    """
+    Outcome of :func:`warm_up`.
+
+    Attributes
+    ----------
+    seconds : float
+        Wall time spent (s).
+    compiled : bool
+        True when numba compiled kernels (the first run after an install or a change of the
+        kernels: seconds), False when its on-disk cache had them all (milliseconds).
+
+    """
+
+    seconds: float
+    compiled: bool
+
+
+def warm_up(model: Model) -> WarmUp:
+    """
+    Compile (or load from numba's on-disk cache) every kernel a run of ``model`` calls.
+
+    The one warm-up before a run: a timed in-process run (``vbi-twin crossing``) then
+    measures the stepping alone, and a node that steps ``model`` across processes does not
+    compile a kernel in the middle of an exchange (its peers would take the silent process
+    for a dead one).  Covered: the compiled loops of the three coupling schemes, the
+    stepping with snapshots, the per-step and per-block kernels of the bridge and truck
+    steppers, point samples and the quasi-static response.  Works on a two-step copy of
+    ``model`` and on scratch state (``model`` is not changed).
+    """
+    from vbi_twin.core import drive as drive_module
+    from vbi_twin.core import kernels
+    from vbi_twin.core.jit import compile_misses
+    from vbi_twin.core.stepper import BridgeStepper, FleetStepper
+    before = compile_misses(kernels, drive_module)
+    t0 = time.perf_counter()
+    cfg = model.config
+    short = dataclasses.replace(model, n_steps=2)
+    for coupling, every in (('staggered', 0), ('block', 0), ('iterated', 0), ('staggered', 1),
+                            ('iterated', 1)):
+        solver = dataclasses.replace(cfg.solver, coupling=coupling, block_steps=2)
+        simulate(dataclasses.replace(cfg, solver=solver), short, snapshot_every=every)
+    bridge = BridgeStepper(model.structure, model.profile)
+    fleet = FleetStepper(model.fleet, model.structure.nm, model.profile)
+    x0, _ = fleet.kinematics(0.0)
+    x1, xd1 = fleet.kinematics(model.dt)
+    f = fleet.step(bridge.surface(x1, xd1, x0))
+    bridge.step(x1, f)
+    xs, xds = np.array([x1, x1]), np.array([xd1, xd1])
+    fs = fleet.step_block(bridge.predict_surfaces(xs, xds, x0, f))
+    bridge.step_block(xs, fs)
+    bridge.displacement_at(float(model.structure.span('deck')[0]))
+    quasi_static(model, xs)
+    wall = time.perf_counter() - t0
+    return WarmUp(wall, compile_misses(kernels, drive_module) > before)

@@ -3,24 +3,22 @@ Steppers with explicit state: the structure (bridge side) and the vehicles (truc
 
 The coupling interface is the one the ROS nodes use across processes: the vehicle side gives
 axle positions and contact forces, the structure side gives the surface state under each
-axle.  One staggered step from ``t_n`` to ``t_n+1`` is::
+axle.  One block of ``K`` steps from ``t_n`` (``K = 1``: the staggered step) is::
 
-    x, xdot = fleet.kinematics(t_n+1)
-    surf = bridge.surface(x, xdot, x_prev)   # predicted structural state at t_n+1
-    f = fleet.step(surf)                     # sprung masses to t_n+1, contact forces
-    bridge.step(x, f)                        # structure to t_n+1
+    xs, xdots = fleet.kinematics(t_n+1 .. t_n+K)
+    surf = bridge.predict_surfaces(xs, xdots, x_prev, f)   # forces f of t_n held
+    fs = fleet.step_block(surf)                            # sprung masses to t_n+K
+    bridge.step_block(xs, fs)                              # structure to t_n+K
 
-:func:`vbi_twin.core.kernels.run_steps` runs exactly these kernels in a compiled loop.
+:func:`vbi_twin.core.drive.drive` runs the same kernels in one process.
 """
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 
 from vbi_twin.core import kernels
-from vbi_twin.core.model import Model, StructuralModel
+from vbi_twin.core.model import StructuralModel
 from vbi_twin.core.profiles import ProfileArrays
 from vbi_twin.core.vehicles import Fleet
 
@@ -246,68 +244,3 @@ class FleetStepper:
         fs = np.zeros(surfs.shape[:2])
         kernels.vehicle_steps(self.fleet.veh, self.z, surfs, self.nm, fs, np.zeros_like(fs))
         return fs
-
-
-class CoupledStepper:
-    """
-    Bridge and fleet stepped together in one process with the staggered scheme.
-
-    This is the object-level driver (one ``step()`` per call); :func:`simulate` runs the same
-    kernels in a compiled loop and must agree with it to round-off.
-    """
-
-    def __init__(self, model: Model) -> None:
-        self.model = model
-        self.bridge = BridgeStepper(model.structure, model.profile)
-        self.fleet = FleetStepper(model.fleet, model.structure.nm, model.profile)
-        self.x, _ = self.fleet.kinematics(0.0)
-        self.f = np.zeros(model.fleet.n_axles)
-        self.surf = np.zeros((model.fleet.n_axles, 4))
-
-    @property
-    def t(self) -> float:
-        """Current time (s)."""
-        return self.bridge.t
-
-    def step(self) -> None:
-        """One staggered step ``t -> t + dt``."""
-        x, xdot = self.fleet.kinematics((self.bridge.step_index + 1) * self.bridge.dt)
-        self.surf = self.bridge.surface(x, xdot, self.x)
-        self.f = self.fleet.step(self.surf)
-        self.bridge.step(x, self.f)
-        self.x = x
-
-
-def warm_up(model: Model, steps: int = 2) -> float:
-    """
-    Compile (or load from numba's on-disk cache) every per-step kernel a node calls.
-
-    A process that steps ``model`` one call at a time across processes (the ROS nodes) calls
-    this before it joins the exchange: the first call of a kernel otherwise compiles it in the
-    middle of a step, several seconds on a fresh install, and its peers take the silent
-    process for a dead one.  Works on scratch state (``model`` is not changed).
-
-    Parameters
-    ----------
-    model : Model
-        The model the process will step.
-    steps : int
-        Coupled steps taken on the scratch state.
-
-    Returns
-    -------
-    float
-        Wall time spent (s): seconds when the kernels were compiled, milliseconds when numba's
-        cache had them.
-
-    """
-    from vbi_twin.core.responses import quasi_static
-    t0 = time.perf_counter()
-    cs = CoupledStepper(model)
-    xs = [cs.x]
-    for _ in range(steps):
-        cs.step()
-        xs.append(cs.x)
-    cs.bridge.displacement_at(float(cs.bridge.sm.span('deck')[0]))
-    quasi_static(model, np.array(xs))
-    return time.perf_counter() - t0

@@ -91,11 +91,11 @@ class TwinNode(Node):
         """
         Compile the numerical kernels before the node joins the exchange.
 
-        See :func:`vbi_twin.core.stepper.warm_up`: on a fresh install the first step would
+        See :func:`vbi_twin.core.simulate.warm_up`: on a fresh install the first step would
         otherwise compile them, and a peer waiting for this node would drop it meanwhile.
         """
-        from vbi_twin.core.stepper import warm_up
-        wall = warm_up(model)
+        from vbi_twin.core.simulate import warm_up
+        wall = warm_up(model).seconds
         log = self.get_logger().info if wall >= 1.0 else self.get_logger().debug
         log(f'numerical kernels ready in {wall:.2f} s')
         self._cpu_ready = time.process_time()

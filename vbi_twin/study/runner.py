@@ -117,11 +117,12 @@ def _unwrap(exc: BaseException) -> BaseException:
 
 def warm_up() -> float:
     """Compile (or load from the numba cache) the kernels in this process; return seconds."""
-    from vbi_twin.core.simulate import simulate
+    from vbi_twin.core.model import build_model
+    from vbi_twin.core.simulate import warm_up as warm_kernels
     from vbi_twin.core.validation import yang_config
     t0 = time.perf_counter()
     with single_threaded_blas():
-        simulate(yang_config('sprung_mass', n_elements=2, free_vibration=0.0))
+        warm_kernels(build_model(yang_config('sprung_mass', n_elements=2, free_vibration=0.0)))
     return time.perf_counter() - t0
 
 
