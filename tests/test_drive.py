@@ -6,6 +6,7 @@ the compiled loop bit for bit, for every coupling scheme), a run resumed from a 
 the rest of the run, and the one warm-up loads every kernel a node or a command calls.
 """
 
+import dataclasses
 import json
 import os
 import subprocess
@@ -82,8 +83,9 @@ def test_snapshot_interval_and_bad_requests():
         set(range(0, n + 1, 100)) | {n})
     with pytest.raises(ValueError, match='no snapshot of step 30'):
         res.snapshots.rows(30)
-    with pytest.raises(ValueError, match='not both'):
-        simulate(cfg, model, initial=res.snapshots.state(1), body_offset=np.zeros(3))
+    late = dataclasses.replace(res.snapshots.state(1), step=n + 1)
+    with pytest.raises(ValueError, match='outside the run'):
+        simulate(cfg, model, initial=late)
 
 
 WARM = '''

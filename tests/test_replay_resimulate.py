@@ -228,3 +228,27 @@ def test_no_truck_input_is_exit_1(tmp_path, capsys):
     bad = tmp_path / 'bad.mcap'
     bad.write_bytes(b'PK\x03\x04 not mcap')
     assert cli.main(['replay', str(bad), '--resimulate']) == 2
+
+
+def test_a_twin_session_holds_the_run_of_its_coupling_scheme(tmp_path):
+    """The block coupling's run is written, not a staggered run of the same configuration."""
+    cfg = small(**{'solver.coupling': 'block', 'solver.block_steps': 20})
+    model = build_model(cfg)
+    res = simulate(cfg, model, snapshot_every=1)
+    staggered = simulate(small(), build_model(small()))
+    assert np.max(np.abs(res.deck_mid - staggered.deck_mid)) > 1e-8
+    path = tmp_path / 'block.mcap'
+    write_twin_session(path, model, res)
+    rec = Recording(path)
+    deck, wheel, force = [], [], []
+    for topic, out, field in (('/vbi/midspan', deck, 'position'),
+                              ('/vbi/surface', wheel, 'position'),
+                              ('/vbi/axles', force, 'effort')):
+        dec = rec.decoder(topic)
+        out.extend(np.asarray(getattr(dec(m.data), field), dtype=float)
+                   for m in rec.messages([topic]))
+    assert np.allclose(np.array(deck)[:, 0], res.deck_mid, rtol=0, atol=1e-15)
+    assert np.array_equal(np.array(wheel), res.wheel[1:])
+    assert np.array_equal(np.array(force), res.contact_force)
+    with pytest.raises(ValueError, match='snapshot'):
+        write_twin_session(tmp_path / 'none.mcap', model, simulate(cfg, model))

@@ -22,7 +22,7 @@ from vbi_twin.core.config import VbiConfig, with_overrides
 from vbi_twin.core.errors import ConfigError
 from vbi_twin.core.foundation import foundation_for
 from vbi_twin.core.model import build_model
-from vbi_twin.core.simulate import simulate
+from vbi_twin.core.simulate import initial_state, simulate
 from vbi_twin.core.validation import yang_config
 from vbi_twin.study import runner
 
@@ -98,7 +98,7 @@ def test_unloaded_springs_ring_as_the_newmark_recurrence_of_the_body():
     mv, _, kv = model.fleet.veh[0, :3]
     w = model.fleet.static_loads[0]
     d = mv * cfg.solver.gravity / kv                  # springs unloaded: body 'd' above
-    res = simulate(cfg, model, body_offset=np.array([d]))
+    res = simulate(cfg, model, initial=initial_state(model, np.array([d])))
     dt, beta, gamma = cfg.solver.dt, newmark.BETA, newmark.GAMMA
     n = int(0.4 / dt)                                 # still on rigid road (5 m at 10 m/s)
     z, v, a = d, 0.0, -kv * d / mv                    # released at rest, consistent a

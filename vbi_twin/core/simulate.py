@@ -12,7 +12,7 @@ from typing import Any, Dict, Optional
 import numpy as np
 
 from vbi_twin.core.config import VbiConfig
-from vbi_twin.core.drive import drive, initial_body_state, initial_state, Snapshots, State
+from vbi_twin.core.drive import drive, initial_state, Snapshots, State
 from vbi_twin.core.errors import DivergenceError, ResultError
 from vbi_twin.core.impact import impact_factor
 from vbi_twin.core.responses import quasi_static
@@ -20,7 +20,7 @@ from vbi_twin.core.model import build_model, Model
 
 _LOG = logging.getLogger(__name__)
 
-__all__ = ['initial_body_state', 'require_result', 'Result', 'simulate', 'State',
+__all__ = ['initial_state', 'require_result', 'Result', 'simulate', 'State',
            'SUMMARY_KEYS', 'warm_up', 'WarmUp']
 
 #: Keys of a run's summary, in order: :meth:`Result.summary`, ``vbi-twin crossing --json``,
@@ -117,8 +117,7 @@ class Result:
 
 
 def simulate(cfg: VbiConfig, model: Optional[Model] = None, *,
-             body_offset: Optional[np.ndarray] = None, initial: Optional[State] = None,
-             snapshot_every: int = 0) -> Result:
+             initial: Optional[State] = None, snapshot_every: int = 0) -> Result:
     """
     Run one coupled crossing in-process with the compiled kernels (:func:`drive`).
 
@@ -128,13 +127,11 @@ def simulate(cfg: VbiConfig, model: Optional[Model] = None, *,
         Configuration; the coupling scheme is ``cfg.solver.coupling``.
     model : Model, optional
         A model already built from ``cfg`` (e.g. with vehicles moved).
-    body_offset : ndarray, shape (n_axles,), optional
-        Initial body displacement (m, up +) added to the static equilibrium of each axle's
-        body (e.g. suspension springs unloaded at t = 0), with the body acceleration
-        ``-k_v offset / M_v`` that goes with it; the structures start at rest.
     initial : State, optional
-        Start from this state (e.g. a snapshot of another run) instead of the rest state at
-        step 0; the result's rows are the steps ``initial.step .. n_steps``.
+        Start from this state instead of the rest state at step 0
+        (:func:`~vbi_twin.core.drive.initial_state`): e.g. a snapshot of another run, or
+        bodies released off their equilibrium; the result's rows are the steps
+        ``initial.step .. n_steps``.
     snapshot_every : int
         Keep the coupled state at every step that is a multiple of it, and at the first and
         the last step (:attr:`Result.snapshots`); 0 keeps none.
@@ -146,9 +143,7 @@ def simulate(cfg: VbiConfig, model: Optional[Model] = None, *,
 
     """
     model = model or build_model(cfg)
-    if initial is not None and body_offset is not None:
-        raise ValueError('give an initial state or a body offset, not both')
-    state = initial if initial is not None else initial_state(model, body_offset)
+    state = initial if initial is not None else initial_state(model)
     n, k0 = model.n_steps, int(state.step)
     probes = np.array([(x, side, 0) for x, side in model.probes]
                       + [(model.deck_mid, -1, 2), (model.deck_mid, 1, 2)], dtype=float)

@@ -3,7 +3,7 @@ Running one case of a study: the coupled run and its flat result row.
 
 Every case goes through :func:`vbi_twin.core.simulate.simulate` (the one driver loop); the
 start variants of the diagnostics study change the model (``on-slab``: the vehicles moved) or
-the initial body state (``dropped``: suspension springs unloaded at t = 0).
+the initial state (``dropped``: suspension springs unloaded at t = 0).
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from vbi_twin.core.impact import impact_factor
 from vbi_twin.core.responses import quasi_static
 from vbi_twin.core.model import build_model, Model
 from vbi_twin.core.parametric.spec import Case, CaseResult, HL93_NOMINAL_LOADS
-from vbi_twin.core.simulate import simulate
+from vbi_twin.core.simulate import initial_state, simulate
 
 
 def _shifted_start(model: Model) -> Model:
@@ -42,7 +42,7 @@ def _arrays(case: Case) -> Tuple[Model, Dict[str, np.ndarray]]:
     if case.start == 'dropped':
         veh = model.fleet.veh
         offset = np.where(veh[:, 4] > 0, veh[:, 0] * model.config.solver.gravity / veh[:, 2], 0.0)
-    res = simulate(case.config, model, body_offset=offset)
+    res = simulate(case.config, model, initial=initial_state(model, offset))
     return model, {'t': res.t, 'x': res.x, 'f': res.contact_force, 'deck_mid': res.deck_mid,
                    'deck_mid_static': res.deck_mid_static, 'deck_moment': res.deck_moment,
                    'deck_moment_static': res.deck_moment_static, 'slab1_mid': res.slab1_mid,
