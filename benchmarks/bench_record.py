@@ -81,7 +81,7 @@ def bench_to_rrd(tmp, seconds):
     from vbi_twin.io.mcap_rerun import mcap_to_rrd, write_session_mcap
     cfg = VbiConfig()
     model = build_model(cfg)
-    res = simulate(cfg, model)
+    res = simulate(cfg, model, snapshot_every=1)
     period = float(res.t[-1] + model.dt)
     repeats = int(np.ceil(seconds / period))
     mcap = Path(tmp) / 'session.mcap'

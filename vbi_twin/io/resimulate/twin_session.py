@@ -8,7 +8,6 @@ from typing import Any, Dict, List, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
-from vbi_twin.core import kernels
 from vbi_twin.io.mcap_rosbag2 import QosProfile, Recording, Rosbag2McapWriter, cdr_encoder
 from vbi_twin import topics as T
 from vbi_twin.io.resimulate.recorded import _vehicle_of, CONFIG_KEY, METADATA_NAME, ResimulateError
@@ -28,12 +27,6 @@ NODE_TOPICS = {topic: (T.topic_type(topic), T.OFFERED_QOS[topic]) for topic in (
 
 def _stamp(ns: int) -> Dict[str, int]:
     return {'sec': ns // 1_000_000_000, 'nanosec': ns % 1_000_000_000}
-
-
-def _kinematics(kin: np.ndarray, t: float) -> Tuple[np.ndarray, np.ndarray]:
-    x, xdot = np.zeros(kin.shape[0]), np.zeros(kin.shape[0])
-    kernels.kinematics(kin, float(t), x, xdot)
-    return x, xdot
 
 
 def write_twin_session(path: Union[str, Path], model: Any, result: Any, *,
@@ -105,10 +98,11 @@ def write_twin_session(path: Union[str, Path], model: Any, result: Any, *,
 
     """
     from vbi_twin.core.responses import midspan_operators
-    from vbi_twin.core.stepper import deflected_shape
+    from vbi_twin.core.stepper import deflected_shape, FleetStepper
     from vbi_twin.io.rerun_sink import axle_labels, running_impact_factor
     ids = list(axle_ids) if axle_ids is not None else axle_labels(model)
     fleet = model.fleet
+    kinematics = FleetStepper(fleet, model.structure.nm, model.profile).kinematics
     if len(ids) != fleet.n_axles:
         raise ResimulateError(f'{len(ids)} axle names for {fleet.n_axles} axles')
     snaps = result.snapshots
@@ -181,11 +175,11 @@ def write_twin_session(path: Union[str, Path], model: Any, result: Any, *,
             put(T.CLOCK, {'clock': stamp(ns)}, ns)
             if k > k0:
                 put(T.SURFACE, js(ns, ids, surf[:, 0], surf[:, 1], surf[:, 2]), ns)
-            _, xd = _kinematics(fleet.kin, k * dt)
+            _, xd = kinematics(k * dt)
             put(T.AXLES, js(ns, ids, result.x[r], xd if axle_velocities else (),
                             result.contact_force[r]), ns)
             for j in ((1, 2) if k == k0 else (2,)):
-                xn, xdn = _kinematics(fleet.kin, (k + j) * dt)
+                xn, xdn = kinematics((k + j) * dt)
                 put(T.AXLES_NEXT, js(ns_of(k + j), ids, xn, xdn), ns_of(k + j))
             put(T.MIDSPAN, js(ns, mid_names, rows_w @ u, rows_w @ snaps.v[i], rows_m @ u), ns)
             if k % every_shape == 0:
