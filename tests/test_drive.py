@@ -135,3 +135,23 @@ def test_the_warm_up_loads_every_kernel_a_run_or_a_node_calls():
                           env=env, timeout=600, check=False)
     assert proc.returncode == 0, proc.stderr
     assert json.loads(proc.stdout.splitlines()[-1]) == []
+
+
+@pytest.mark.parametrize('coupling,k', [('staggered', 1), ('block', 7)])
+def test_a_run_taken_in_pieces_is_the_run(coupling, k):
+    """``drive(..., steps=)`` goes on from its final state (the traffic stream's use)."""
+    from vbi_twin.core.drive import drive, initial_state
+    cfg = _cfg(coupling, k)
+    model = build_model(cfg)
+    probes = np.array([(model.deck_mid, 1, 0)])
+    whole = drive(model, cfg.solver, initial_state(model), probes)
+    state, rows = initial_state(model), [whole.rec[:1]]
+    for steps in (140, 7, 350, model.n_steps - 497):
+        part = drive(model, cfg.solver, state, probes, steps=steps)
+        assert part.final.step == state.step + steps
+        rows.append(part.rec[1:])
+        state = part.final
+    assert np.array_equal(np.concatenate(rows), whole.rec)
+    assert np.array_equal(state.u, whole.final.u) and np.array_equal(state.z, whole.final.z)
+    with pytest.raises(ValueError, match='leave the run'):
+        drive(model, cfg.solver, state, probes, steps=1)

@@ -47,8 +47,9 @@ class State:
         block coupling holds them over the next block.
     surf : ndarray (n_axles, 4)
         Surface state ``(s, ds/dt, d2s/dt2, ds/dx)`` under each axle that the step was taken
-        on (for the iterated scheme: at the converged structural state); at the start only
-        ``s`` (the road profile under the wheels) is set.
+        on (for the iterated scheme: at the converged structural state).  Only ``s`` is set
+        in the state at step 0 (the road profile under the wheels) and in the final state
+        of a run without snapshots.
 
     """
 
@@ -163,6 +164,8 @@ class Run:
         Coupling exchanges.
     snapshots : Snapshots or None
         With ``snapshot_every``.
+    final : State
+        The state after the last step taken.
 
     """
 
@@ -174,6 +177,7 @@ class Run:
     done: int
     iterations: int
     snapshots: Optional[Snapshots]
+    final: State
 
 
 @kernel
@@ -207,9 +211,9 @@ class _Keeper:
 
 
 def drive(model: Model, solver: SolverConfig, state: State, probes: np.ndarray,
-          snapshot_every: int = 0) -> Run:
+          snapshot_every: int = 0, steps: Optional[int] = None) -> Run:
     """
-    Run ``model`` from ``state`` to its last step with ``solver``'s coupling scheme.
+    Run ``model`` from ``state`` with ``solver``'s coupling scheme.
 
     Parameters
     ----------
@@ -225,13 +229,18 @@ def drive(model: Model, solver: SolverConfig, state: State, probes: np.ndarray,
     snapshot_every : int
         Keep the state at every step that is a multiple of it (and at the first and last
         step); 0 keeps none.
+    steps : int, optional
+        Steps to take (default: to the model's last step, ``model.n_steps``); a run can go on
+        from :attr:`Run.final`.
 
     """
     sm, asm, pa, fleet = model.structure, model.structure.asm, model.profile, model.fleet
     k0, n = int(state.step), int(model.n_steps)
     if not 0 <= k0 <= n:
         raise ValueError(f'the initial state is at step {k0}, outside the run (0..{n})')
-    m = n - k0
+    m = n - k0 if steps is None else int(steps)
+    if not 0 <= m <= n - k0:
+        raise ValueError(f'{m} steps from step {k0} leave the run (0..{n})')
     nax = fleet.n_axles
     u, v, a, z = (np.array(s, dtype=float) for s in (state.u, state.v, state.a, state.z))
     f_hold = np.array(state.f, dtype=float)
@@ -247,7 +256,7 @@ def drive(model: Model, solver: SolverConfig, state: State, probes: np.ndarray,
     rec = (rec_n, rec_d, rec_w)
     keep = None
     if snapshot_every > 0:
-        keep = _Keeper(snapshot_every, n)
+        keep = _Keeper(snapshot_every, k0 + m)
         keep.take(k0, u, v, a, z, f_hold, state.surf)
     outs = (out_x, out_f, out_z, out_s, out_rec)
     if keep is None:
@@ -258,7 +267,13 @@ def drive(model: Model, solver: SolverConfig, state: State, probes: np.ndarray,
         k = solver.block_steps if solver.coupling == 'block' else 1
         done, iters = _block_steps(common, k, f_hold, k0, m, rec, outs, keep)
     snaps = keep.snapshots() if keep is not None else None
-    return Run(out_x, out_f, out_z, out_s, out_rec, done, iters, snaps)
+    if snaps is not None and snaps.steps[-1] == k0 + done:
+        surf = snaps.surf[-1]
+    else:
+        surf = np.zeros((nax, 4))
+        surf[:, 0] = out_s[done]
+    final = State(k0 + done, u, v, a, z, out_f[done].copy(), surf.copy())
+    return Run(out_x, out_f, out_z, out_s, out_rec, done, iters, snaps, final)
 
 
 def _compiled(common: tuple, solver: SolverConfig, f_hold: np.ndarray, k0: int, m: int,
