@@ -19,6 +19,7 @@ the compiled loop; the iterated scheme runs the compiled loop one step at a time
 from __future__ import annotations
 
 from dataclasses import dataclass
+import math
 from typing import List, Optional, Tuple
 
 import numpy as np
@@ -295,6 +296,7 @@ def _block_steps(common: tuple, block: int, f_hold: np.ndarray, k0: int, m: int,
     xs, xds, fs, zs = (np.zeros((block, nax)) for _ in range(4))
     surfs = np.zeros((block, nax, 4))
     us, vs = np.zeros((1, n_free)), np.zeros((1, n_free))
+    one = [(xs[j:j + 1], surfs[j:j + 1], fs[j:j + 1], zs[j:j + 1]) for j in range(block)]
     xprev = np.zeros(nax)
     kernels.kinematics(kin, k0 * dt, xprev, np.zeros(nax))
     k, exchanges = 0, 0
@@ -306,13 +308,14 @@ def _block_steps(common: tuple, block: int, f_hold: np.ndarray, k0: int, m: int,
                                  xs[:mb], xds[:mb], xprev, f_hold, surfs[:mb])
         exchanges += 1
         for j in range(mb):
-            kernels.vehicle_steps(veh, z, surfs[j:j + 1], nm, fs[j:j + 1], zs[j:j + 1])
-            kernels.structure_steps(geo, edofs, prof[4], mt, ct, ut, nm, u, v, a, xs[j:j + 1],
-                                    fs[j:j + 1], us, vs)
+            x1, s1, f1, z1 = one[j]
+            kernels.vehicle_steps(veh, z, s1, nm, f1, z1)
+            kernels.structure_steps(geo, edofs, prof[4], mt, ct, ut, nm, u, v, a, x1, f1, us,
+                                    vs)
             r = k + j + 1
             out_x[r], out_f[r], out_z[r], out_s[r] = xs[j], fs[j], zs[j], surfs[j, :, 0]
             _record(*rec, u, out_rec[r])
-            if not (np.all(np.isfinite(u)) and np.all(np.isfinite(fs[j]))):
+            if not math.isfinite(u.sum() + fs[j].sum()):   # inf or nan anywhere
                 return r, exchanges
             if keep.due(k0 + r):
                 keep.take(k0 + r, u, v, a, z, fs[j], surfs[j])
