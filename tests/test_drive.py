@@ -155,3 +155,20 @@ def test_a_run_taken_in_pieces_is_the_run(coupling, k):
     assert np.array_equal(state.u, whole.final.u) and np.array_equal(state.z, whole.final.z)
     with pytest.raises(ValueError, match='leave the run'):
         drive(model, cfg.solver, state, probes, steps=1)
+
+
+@pytest.mark.parametrize('coupling,k', [('staggered', 1), ('block', 7), ('iterated', 1)])
+def test_a_non_finite_state_stops_the_stepwise_run_where_the_compiled_one_stops(coupling, k):
+    from vbi_twin.core.drive import drive, initial_state
+    from vbi_twin.core.errors import DivergenceError
+    cfg = _cfg(coupling, k)
+    model = build_model(cfg)
+    veh = model.fleet.veh.copy()
+    veh[1, 2] = 1e60                  # a stiff suspension spring: the explicit exchange blows up
+    bad = dataclasses.replace(model, fleet=dataclasses.replace(model.fleet, veh=veh))
+    probes = np.array([(model.deck_mid, 1, 0)])
+    fast = drive(bad, cfg.solver, initial_state(bad), probes)
+    kept = drive(bad, cfg.solver, initial_state(bad), probes, snapshot_every=1)
+    assert 0 < fast.done == kept.done < model.n_steps
+    with pytest.raises(DivergenceError, match=f'non-finite at step {fast.done} '):
+        simulate(cfg, bad, snapshot_every=1)
