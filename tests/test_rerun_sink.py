@@ -272,3 +272,15 @@ def test_grpc_destinations(tmp_path, mode):
     assert (tmp_path / 'cfg' / 'rerun' / 'analytics.json').is_file()
     cfg = json.loads((tmp_path / 'cfg' / 'rerun' / 'analytics.json').read_text())
     assert cfg['analytics_enabled'] is False
+
+
+def test_a_run_without_snapshots_is_refused_before_a_sink_opens(run, tmp_path):
+    cfg, model, _ = run
+    path = tmp_path / 'none.rrd'
+    with pytest.raises(ValueError, match='snapshot_every=20'):
+        view_result(simulate(cfg, model), model, rrd=path, shape_rate_hz=50.0)
+    assert not path.exists()
+    sparse = simulate(cfg, model, snapshot_every=40)
+    with pytest.raises(ValueError, match='divides 20'):
+        view_result(sparse, model, rrd=path, shape_rate_hz=50.0)
+    assert not path.exists()

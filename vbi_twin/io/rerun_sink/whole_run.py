@@ -34,6 +34,14 @@ def shape_interval(dt: float, shape_rate_hz: float) -> int:
     return max(1, int(round(1.0 / (float(shape_rate_hz) * float(dt)))))
 
 
+def _shape_rows(result: Any, every: int) -> np.ndarray:
+    """Rows of ``result``'s snapshots at every ``every``-th step; ValueError without them."""
+    if result.snapshots is None:
+        raise ValueError('the result has no snapshots: simulate it with snapshot_every='
+                         f'{every} to draw its deflected shapes')
+    return result.snapshots.rows(every)
+
+
 def sample_shapes(model: Any, result: Any, every: int) -> Dict[str, Any]:
     """
     Deflected shapes and axle points of a run at every ``every``-th step (and the last).
@@ -54,11 +62,8 @@ def sample_shapes(model: Any, result: Any, every: int) -> Dict[str, Any]:
 
     """
     from vbi_twin.core.stepper import deflected_shape
+    rows = _shape_rows(result, every)
     snaps = result.snapshots
-    if snaps is None:
-        raise ValueError('the result has no snapshots: simulate it with snapshot_every='
-                         f'{every} to draw its deflected shapes')
-    rows = snaps.rows(every)
     steps = snaps.steps[rows]
     r = steps - int(snaps.steps[0])
     names = [n for n in STRUCTURES if model.structure.has(n)]
@@ -143,9 +148,15 @@ def view_result(result: Any, model: Any = None, *, rrd: Optional[Union[str, Path
                 connect: Optional[str] = None, serve: bool = False, port: int = 9876,
                 exaggeration: Optional[float] = None, shape_rate_hz: float = 50.0
                 ) -> Tuple[RerunSink, Dict[str, int]]:
-    """Open a sink with one destination, log a run to it and return ``(sink, counts)``."""
+    """
+    Open a sink with one destination, log a run to it and return ``(sink, counts)``.
+
+    ``result`` needs snapshots at the shape interval (:func:`shape_interval`); ValueError,
+    before a sink is opened, when it has none.
+    """
     from vbi_twin.core.model import build_model
     model = model if model is not None else build_model(result.config)
+    _shape_rows(result, shape_interval(model.dt, shape_rate_hz))
     layout = CorridorLayout.from_model(model)
     w_ref = float(np.max(np.abs(result.deck_mid_static))) or 0.005
     exag = exaggeration if exaggeration is not None else auto_exaggeration(layout, w_ref)
