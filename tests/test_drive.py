@@ -63,10 +63,10 @@ def test_snapshots_leave_the_run_as_it_is(coupling, k):
 def test_a_run_resumed_from_a_snapshot_is_the_rest_of_the_run(coupling, k, at):
     cfg = _cfg(coupling, k)
     model = build_model(cfg)
-    whole = simulate(cfg, model, snapshot_every=at)
+    whole = simulate(cfg, model, snapshot_at=[at])
     s = whole.snapshots
-    (i,) = np.flatnonzero(s.steps == at)
-    rest = simulate(cfg, model, initial=s.state(int(i)))
+    assert s.steps.tolist() == [0, at, model.n_steps]
+    rest = simulate(cfg, model, initial=s.state(1))
     assert rest.t[0] == whole.t[at] and len(rest.t) == len(whole.t) - at
     for name in FIELDS:
         assert np.array_equal(getattr(rest, name), getattr(whole, name)[at:]), name

@@ -37,8 +37,7 @@ def test_engaged_only_near_the_corridor():
 def test_road_alone_equals_the_bridge_off_the_corridor():
     cfg = load_config(CASE, ['profile.kind=iso8608', 'profile.iso_class=C'])
     model = build_model(cfg)
-    snaps = simulate(cfg, model, snapshot_every=900).snapshots
-    state = snaps.state(int(np.flatnonzero(snaps.steps == 900)[0]))
+    state = simulate(cfg, model, snapshot_at=[900]).snapshots.state(1)
     bridge = BridgeStepper(model.structure, model.profile)   # the truck on the deck at 900
     bridge.u, bridge.v, bridge.a = state.u, state.v, state.a
     assert np.max(np.abs(bridge.u)) > 1e-4

@@ -4,9 +4,10 @@ The coupled time-step loop of one process: a model run from a state, with snapsh
 :func:`drive` is the one driver :func:`vbi_twin.core.simulate.simulate` is built on.  It runs
 the model from a :class:`State` (step 0 at rest, or any recorded state) to its last step with
 the scheme of ``solver.coupling`` and returns the per-step outputs; with ``snapshot_every``
-it also keeps the whole coupled state (:class:`Snapshots`) at every ``snapshot_every``-th
-step, so that the viewer and the session writers read deflected shapes, velocities and body
-states from the run instead of stepping the model again.
+or ``snapshot_at`` it also keeps the whole coupled state (:class:`Snapshots`) at every
+``snapshot_every``-th step or at the chosen steps, so that the viewer and the session writers
+read deflected shapes, velocities and body states from the run instead of stepping the model
+again.
 
 Without snapshots the run is one call of the compiled loop (:func:`kernels.run_steps` or
 :func:`kernels.run_block_steps`).  With snapshots, the staggered and block schemes take their
@@ -20,7 +21,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import math
-from typing import List, Optional, Tuple
+from typing import List, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -194,13 +195,14 @@ def _record(rec_n, rec_d, rec_w, u, out):
 class _Keeper:
     """The snapshots of a run, taken at the due steps."""
 
-    def __init__(self, every: int, last: int) -> None:
+    def __init__(self, every: int, at: Sequence[int], last: int) -> None:
         self.every = int(every)
+        self.at = frozenset(int(k) for k in at)
         self.last = int(last)
         self.rows: List[Tuple] = []
 
     def due(self, k: int) -> bool:
-        return k % self.every == 0 or k == self.last
+        return (self.every > 0 and k % self.every == 0) or k in self.at or k == self.last
 
     def take(self, k: int, u: np.ndarray, v: np.ndarray, a: np.ndarray, z: np.ndarray,
              f: np.ndarray, surf: np.ndarray) -> None:
@@ -212,7 +214,8 @@ class _Keeper:
 
 
 def drive(model: Model, solver: SolverConfig, state: State, probes: np.ndarray,
-          snapshot_every: int = 0, steps: Optional[int] = None) -> Run:
+          snapshot_every: int = 0, snapshot_at: Sequence[int] = (),
+          steps: Optional[int] = None) -> Run:
     """
     Run ``model`` from ``state`` with ``solver``'s coupling scheme.
 
@@ -230,6 +233,8 @@ def drive(model: Model, solver: SolverConfig, state: State, probes: np.ndarray,
     snapshot_every : int
         Keep the state at every step that is a multiple of it (and at the first and last
         step); 0 keeps none.
+    snapshot_at : sequence of int
+        Keep the state at these steps too (and at the first and last step).
     steps : int, optional
         Steps to take (default: to the model's last step, ``model.n_steps``); a run can go on
         from :attr:`Run.final`.
@@ -256,8 +261,8 @@ def drive(model: Model, solver: SolverConfig, state: State, probes: np.ndarray,
               sm.c_kernel, sm.k_eff_kernel, sm.nm, fleet.veh, fleet.kin, u, v, a, z)
     rec = (rec_n, rec_d, rec_w)
     keep = None
-    if snapshot_every > 0:
-        keep = _Keeper(snapshot_every, k0 + m)
+    if snapshot_every > 0 or len(snapshot_at):
+        keep = _Keeper(snapshot_every, snapshot_at, k0 + m)
         keep.take(k0, u, v, a, z, f_hold, state.surf)
     outs = (out_x, out_f, out_z, out_s, out_rec)
     if keep is None:

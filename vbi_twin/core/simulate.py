@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import logging
 import math
 import time
-from typing import Any, Dict, Optional
+from typing import Any, Dict, Optional, Sequence
 
 import numpy as np
 
@@ -117,7 +117,8 @@ class Result:
 
 
 def simulate(cfg: VbiConfig, model: Optional[Model] = None, *,
-             initial: Optional[State] = None, snapshot_every: int = 0) -> Result:
+             initial: Optional[State] = None, snapshot_every: int = 0,
+             snapshot_at: Sequence[int] = ()) -> Result:
     """
     Run one coupled crossing in-process with the compiled kernels (:func:`drive`).
 
@@ -135,6 +136,8 @@ def simulate(cfg: VbiConfig, model: Optional[Model] = None, *,
     snapshot_every : int
         Keep the coupled state at every step that is a multiple of it, and at the first and
         the last step (:attr:`Result.snapshots`); 0 keeps none.
+    snapshot_at : sequence of int
+        Keep the coupled state at these steps too.
 
     Raises
     ------
@@ -149,7 +152,7 @@ def simulate(cfg: VbiConfig, model: Optional[Model] = None, *,
                       + [(model.deck_mid, -1, 2), (model.deck_mid, 1, 2)], dtype=float)
     sv = cfg.solver
     t0 = time.perf_counter()
-    run = drive(model, sv, state, probes, snapshot_every)
+    run = drive(model, sv, state, probes, snapshot_every, snapshot_at)
     wall = time.perf_counter() - t0
     if run.done < n - k0:
         done = k0 + run.done
