@@ -48,7 +48,7 @@ def run(tmp_path_factory):
     d = tmp_path_factory.mktemp('resim')
     cfg = small()
     model = build_model(cfg)
-    res = simulate(cfg, model)
+    res = simulate(cfg, model, snapshot_every=1)
     session = d / 'session.mcap'
     write_session_mcap(session, res, model)
     yaml_file = d / 'small.yaml'
@@ -184,7 +184,7 @@ def test_two_vehicles_rebuilt_from_positions_and_velocities(tmp_path, capsys):
     cfg = VbiConfig(deck=cfg.deck, slab=cfg.slab, soil=cfg.soil, vehicles=(hl93, sm),
                     profile=cfg.profile, solver=cfg.solver)
     model = build_model(cfg)
-    res = simulate(cfg, model)
+    res = simulate(cfg, model, snapshot_every=1)
     with_v = tmp_path / 'nodes_layout.mcap'
     write_twin_session(with_v, model, res, custom_data={CONFIG_KEY: dump_yaml(cfg)})
     without_v = tmp_path / 'positions_only.mcap'
@@ -228,3 +228,27 @@ def test_no_truck_input_is_exit_1(tmp_path, capsys):
     bad = tmp_path / 'bad.mcap'
     bad.write_bytes(b'PK\x03\x04 not mcap')
     assert cli.main(['replay', str(bad), '--resimulate']) == 2
+
+
+def test_a_twin_session_holds_the_run_of_its_coupling_scheme(tmp_path):
+    """The block coupling's run is written, not a staggered run of the same configuration."""
+    cfg = small(**{'solver.coupling': 'block', 'solver.block_steps': 20})
+    model = build_model(cfg)
+    res = simulate(cfg, model, snapshot_every=1)
+    staggered = simulate(small(), build_model(small()))
+    assert np.max(np.abs(res.deck_mid - staggered.deck_mid)) > 1e-8
+    path = tmp_path / 'block.mcap'
+    write_twin_session(path, model, res)
+    rec = Recording(path)
+    deck, wheel, force = [], [], []
+    for topic, out, field in (('/vbi/midspan', deck, 'position'),
+                              ('/vbi/surface', wheel, 'position'),
+                              ('/vbi/axles', force, 'effort')):
+        dec = rec.decoder(topic)
+        out.extend(np.asarray(getattr(dec(m.data), field), dtype=float)
+                   for m in rec.messages([topic]))
+    assert np.allclose(np.array(deck)[:, 0], res.deck_mid, rtol=0, atol=1e-15)
+    assert np.array_equal(np.array(wheel), res.wheel[1:])
+    assert np.array_equal(np.array(force), res.contact_force)
+    with pytest.raises(ValueError, match='snapshot'):
+        write_twin_session(tmp_path / 'none.mcap', model, simulate(cfg, model))
