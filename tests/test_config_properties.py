@@ -22,6 +22,9 @@ FLAT_KEYS = sorted(to_params(VbiConfig()))
 SECTIONS = ('deck', 'slab', 'soil', 'profile', 'solver', 'vehicles')
 PROPS = settings(max_examples=300, deadline=None,
                  suppress_health_check=[HealthCheck.too_slow])
+# A whole parameters document per example (up to five sections of five fields, each holding a
+# nested value): one example checks dozens of fields, and drawing it costs ~50 times a scalar's.
+DOCS = settings(PROPS, max_examples=80)
 
 finite = st.floats(allow_nan=False, allow_infinity=False)
 formats = st.sampled_from(['{!r}', '{:e}', '{:E}', '{:.3e}', '{:g}', '{:.17g}', '{:+e}'])
@@ -167,7 +170,7 @@ def section_docs():
     return st.one_of(body.map(lambda b: {'/**': {'ros__parameters': b}}), yaml_values)
 
 
-@PROPS
+@DOCS
 @given(doc=section_docs())
 def test_yaml_document_gives_a_config_or_a_named_error(tmp_path_factory, doc):
     path = tmp_path_factory.mktemp('docs') / 'doc.yaml'

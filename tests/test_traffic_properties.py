@@ -18,7 +18,9 @@ from vbi_twin.core.traffic import check_record, LIMITS, record_to_vehicle, Traff
 from vbi_twin.io import traffic as tio
 
 HEAD = 'time_s,lane,speed_kmh,class,axle_loads_kN,axle_spacings_m'
-SETTINGS = settings(max_examples=150, deadline=None,
+# Each example is a whole feed (up to 15 lines, each built from fields of which some are
+# damaged) or a whole record: 60 of them read ~500 lines per test, drawn afresh every run.
+SETTINGS = settings(max_examples=60, deadline=None,
                     suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 
 # pieces that make the readers' branches: numbers, separators, line ends, BOMs, marks
