@@ -261,24 +261,36 @@ def _env():
     return env
 
 
-@pytest.mark.parametrize('command', [['config'], ['crossing', '--json']])
-def test_closed_pipe_ends_quietly(command):
-    proc = subprocess.Popen([sys.executable, '-m', 'vbi_twin.cli', *command],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=_env())
-    proc.stdout.close()                       # the reader goes away before any output
-    err = proc.stderr.read().decode()
-    assert proc.wait(timeout=120) == cli.EXIT_BROKEN_PIPE
-    assert 'Traceback' not in err and 'BrokenPipe' not in err and 'Exception' not in err
+# Each command runs in an interpreter of its own (its standard output is the pipe); the
+# commands of one test run side by side.
+
+def _cli(*argv, **popen):
+    return subprocess.Popen([sys.executable, '-m', 'vbi_twin.cli', *argv], env=_env(), **popen)
+
+
+def test_closed_pipe_ends_quietly():
+    procs = {}
+    for command in (['config'], ['crossing', '--json']):
+        proc = _cli(*command, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+        proc.stdout.close()                   # the reader goes away before any output
+        procs[' '.join(command)] = proc
+    for command, proc in procs.items():
+        err = proc.stderr.read().decode()
+        assert proc.wait(timeout=120) == cli.EXIT_BROKEN_PIPE, (command, err)
+        assert 'Traceback' not in err and 'BrokenPipe' not in err and 'Exception' not in err, \
+            (command, err)
 
 
 def test_pipe_into_head():
-    cmd = (f'"{sys.executable}" -m vbi_twin.cli crossing --json | head -n 1; '
-           f'"{sys.executable}" -m vbi_twin.cli config | head -n 1')
-    proc = subprocess.run(['bash', '-c', cmd], capture_output=True, text=True, env=_env(),
-                          timeout=120, check=False)
-    assert proc.stdout.splitlines()[0] == '{'
-    assert proc.stdout.splitlines()[1].startswith('parameter')
-    assert 'Traceback' not in proc.stderr and 'BrokenPipe' not in proc.stderr
+    line = f'"{sys.executable}" -m vbi_twin.cli {{}} | head -n 1'
+    procs = [subprocess.Popen(['bash', '-c', line.format(c)], stdout=subprocess.PIPE,
+                              stderr=subprocess.PIPE, text=True, env=_env())
+             for c in ('crossing --json', 'config')]
+    (crossing, crossing_err), (config, config_err) = (p.communicate(timeout=120) for p in procs)
+    assert crossing.splitlines() == ['{']
+    assert config.splitlines()[0].startswith('parameter') and len(config.splitlines()) == 1
+    for err in (crossing_err, config_err):
+        assert 'Traceback' not in err and 'BrokenPipe' not in err, err
 
 
 # --- 7. compilation is not run time --------------------------------------------------------
