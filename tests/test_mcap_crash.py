@@ -78,32 +78,37 @@ def _decoded(path):
     return rec, [(m.log_time_ns, dec(m.data).data) for m in rec.messages()]
 
 
-@pytest.mark.parametrize('speed', [1.0, 5.0])
-def test_sigkill_loses_at_most_one_second(tmp_path, speed):
-    path = tmp_path / 'killed.mcap'
-    p = _start(path, 'steady', speed)
+def test_sigkill_loses_at_most_one_second(tmp_path):
+    speeds = (1.0, 5.0)                               # the two writers run side by side
+    procs = [_start(tmp_path / f'killed{speed}.mcap', 'steady', speed) for speed in speeds]
+    t_kill = {}
     try:
         time.sleep(3.2)
-        t_kill = time.time()
-        os.killpg(p.pid, signal.SIGKILL)
-        p.wait(timeout=10)
-    finally:
-        if p.poll() is None:
+        for speed, p in zip(speeds, procs):
+            t_kill[speed] = time.time()
             os.killpg(p.pid, signal.SIGKILL)
-    broken = Recording(path)
-    assert not broken.complete
-    rep = recover(path, tmp_path / 'fixed.mcap')
-    rec, msgs = _decoded(tmp_path / 'fixed.mcap')
-    assert rec.complete and rep.messages == len(msgs) > 1000
-    ks = [int(d[0]) for _, d in msgs]
-    assert ks == list(range(len(ks))), 'recovered messages must be a gap-free prefix'
-    log_last, (_, wall_last) = msgs[-1]
-    lost_wall = t_kill - wall_last
-    lost_log = lost_wall * speed
-    print(f'speed {speed}: recovered {len(ks)} messages, lost the last {lost_wall:.3f} s of '
-          f'wall time = {lost_log:.3f} s of log time')
-    assert 0.0 <= lost_wall <= 1.0
-    assert lost_log <= 1.0
+            p.wait(timeout=10)
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                os.killpg(p.pid, signal.SIGKILL)
+    for speed in speeds:
+        path = tmp_path / f'killed{speed}.mcap'
+        broken = Recording(path)
+        assert not broken.complete
+        fixed = tmp_path / f'fixed{speed}.mcap'
+        rep = recover(path, fixed)
+        rec, msgs = _decoded(fixed)
+        assert rec.complete and rep.messages == len(msgs) > 1000
+        ks = [int(d[0]) for _, d in msgs]
+        assert ks == list(range(len(ks))), 'recovered messages must be a gap-free prefix'
+        log_last, (_, wall_last) = msgs[-1]
+        lost_wall = t_kill[speed] - wall_last
+        lost_log = lost_wall * speed
+        print(f'speed {speed}: recovered {len(ks)} messages, lost the last {lost_wall:.3f} s '
+              f'of wall time = {lost_log:.3f} s of log time')
+        assert 0.0 <= lost_wall <= 1.0, speed
+        assert lost_log <= 1.0, speed
 
 
 def test_idle_writer_flushes_in_the_background(tmp_path):
