@@ -350,8 +350,15 @@ def test_damaged_chunk_is_skipped(tmp_path):
     rec = Recording(bad)
     assert rec.report.bad_chunks == 1
     assert not rec.complete and 'damaged chunk' in rec.report.problem
-    lost = sum(1 for _, _, ns in msgs
-               if victim.message_start_time <= ns <= victim.message_end_time)
+    # the messages of the victim chunk, read from the intact file (counting them by the chunk's
+    # time range would count twice a log time that a chunk boundary split)
+    from mcap.records import Message
+    from mcap.stream_reader import breakup_chunk, StreamReader
+    with open(path, 'rb') as f:
+        f.seek(victim.chunk_start_offset)
+        chunk = next(StreamReader(f, skip_magic=True, emit_chunks=True).records)
+    lost = sum(isinstance(r, Message) for r in breakup_chunk(chunk))
+    assert 0 < lost < len(msgs)
     assert rec.report.messages == len(msgs) - lost
 
 
