@@ -27,11 +27,12 @@ all: test
 
 venv: $(STAMP)
 
-# Re-run only when the packaging files change. setuptools' editable install skips data_files, so
+# Re-run only when the packaging files change (setup.cfg holds only the linters', pytest's and
+# colcon's settings, which pip does not read). setuptools' editable install skips data_files, so
 # the ament index marker, package.xml, config/ and launch/ are linked into
 # .venv/share by hand, as `colcon build --symlink-install` would: `ros2`-style lookups through
 # ament_index_python.get_package_share_directory('vbi_twin') then work from the venv.
-$(STAMP): setup.py setup.cfg package.xml
+$(STAMP): setup.py package.xml
 	@test -x $(VPY) || $(PYTHON) -m venv $(VENV)
 	$(VPY) -m pip install --quiet --upgrade pip
 	$(VPY) -m pip install --quiet -e '.[ros,viz,study,test,bench]'
@@ -48,6 +49,12 @@ $(STAMP): setup.py setup.cfg package.xml
 run: venv
 	$(VENV)/bin/vbi-twin launch --config $(CONFIG)
 
+# The unit tier runs in UNIT_JOBS processes (pytest-xdist; `auto`: one per core, 0: in pytest's
+# own process), each test file whole in one of them so that a module's fixtures are built once.
+# The integration tier runs one test at a time: its launches time their own processes.
+UNIT_JOBS ?= auto
+UNIT := -m unit -n $(UNIT_JOBS) --dist loadfile
+
 # Two tiers (markers assigned in tests/conftest.py; every test is in exactly one): the unit tier
 # first, for fast feedback, then the integration tier (node launches, a live DDS graph, Dask,
 # OpenSees, the rerun viewer, the linters). Both run even if the first fails. pytest exits 5
@@ -55,7 +62,7 @@ run: venv
 # a test fails.
 test: venv js sysdeps
 	@unit=0; integration=0; \
-	$(VPY) -m pytest -q -m unit tests || unit=$$?; \
+	$(VPY) -m pytest -q $(UNIT) tests || unit=$$?; \
 	$(VPY) -m pytest -q -m integration tests || integration=$$?; \
 	echo "make test: unit tier exit $$unit, integration tier exit $$integration"; \
 	case "$$unit,$$integration" in \
@@ -66,7 +73,7 @@ test: venv js sysdeps
 
 # The unit tier alone: no ROS processes, no Dask, OpenSees or viewer.
 test-fast: venv js
-	$(VPY) -m pytest -q -m unit tests
+	$(VPY) -m pytest -q $(UNIT) tests
 
 # Debian packages some tests need: libblas3 (OpenSeesPy imports it; the benchmark's reference
 # solver) and the Vulkan software driver for the headless rerun-viewer screenshot. Installed

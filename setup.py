@@ -68,10 +68,12 @@ setup(
             'openseespy',
         ],
         # rosbags: the independent MCAP/rosbag2 reader of the tests; visualization_msgs: a nested
-        # message type (Marker) that the MCAP writer's tests record (the twin publishes none).
+        # message type (Marker) that the MCAP writer's tests record (the twin publishes none);
+        # pytest-xdist: the unit tier in one process per core (make test, make test-fast).
         'test': [
             'pytest',
             'pytest-timeout',
+            'pytest-xdist',
             'hypothesis',
             'rosbags',
             'ros-jazzy-visualization-msgs',
