@@ -56,3 +56,26 @@ def test_tier_of_lists_markers_and_the_unit_default():
     assert tier_of(_Item(TESTS / name, function + '_other')) == 'unit'
     assert tier_of(_Item(TESTS / 'test_new_feature.py', 'test_x', ['integration'])) \
         == 'integration'
+
+
+def _recipe(makefile, target):
+    """Return the recipe lines of ``target`` in the Makefile text."""
+    lines = makefile.splitlines()
+    start = next(i for i, line in enumerate(lines) if line.startswith(f'{target}:'))
+    recipe = []
+    for line in lines[start + 1:]:
+        if not line.startswith('\t'):
+            break
+        recipe.append(line.strip())
+    return ' '.join(recipe)
+
+
+def test_make_test_runs_both_tiers_and_test_fast_the_unit_tier():
+    makefile = (TESTS.parent / 'Makefile').read_text()
+    unit = next(line.split(':=', 1)[1] for line in makefile.splitlines()
+                if line.startswith('UNIT :='))
+    assert '-m unit' in unit and '--dist loadfile' in unit
+    fast = _recipe(makefile, 'test-fast')
+    assert '$(UNIT)' in fast and 'integration' not in fast
+    both = _recipe(makefile, 'test')
+    assert both.index('$(UNIT)') < both.index('-m integration')
