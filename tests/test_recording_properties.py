@@ -315,6 +315,16 @@ def test_damaged_recordings_are_read_and_reported(recording, data):
         pytest.fail(f'McapError on a damaged file: {exc}')
 
 
+def test_a_header_whose_length_swallows_the_first_chunk_loses_nothing(recording):
+    # byte 10 is the second byte of the header record's length: 0x26 becomes 0x126, a length
+    # that reaches into the first chunk; the chunk must still be found and read
+    raw, msgs, first_chunk, metadata = recording
+    case = bytearray(raw)
+    assert case[8] == 0x01 and case[10] == 0x00
+    case[10] = 0x01
+    _check(bytes(case), raw, msgs, first_chunk, metadata)
+
+
 @SLOWER
 @given(st.data())
 def test_to_rrd_of_damaged_recordings(recording, data):

@@ -82,6 +82,7 @@ def check_mcap(path: PathLike) -> None:
 #: Opcodes 0x80-0xFF are for private records (skipped); 0x01-0x0F are MCAP's.
 _OP_HEADER = 0x01
 _OP_FOOTER = 0x02
+_OP_MESSAGE = 0x05
 _OP_CHUNK = 0x06
 _OP_METADATA = 0x0C
 #: Records of the data section (before data end) and of the summary section (after it):
@@ -204,6 +205,22 @@ def _note(rep: ScanReport, text: str) -> None:
                                      if len(rep.problems) > 1 else '')
 
 
+def _inside(buf: Any, opcode: int, pos: int, length: int, used: int, size: int
+            ) -> Optional[int]:
+    """
+    Offset of a plausible record inside the unread tail of a record, or None.
+
+    A record whose fields end before its length (``used < length``) may carry fields of a
+    newer MCAP version, or a damaged length that swallows the records after it: a plausible
+    chunk or metadata record starting in that tail tells the second case.  Chunks and
+    messages have no such tail (their last field takes the rest).
+    """
+    if opcode in (_OP_CHUNK, _OP_MESSAGE) or used >= length:
+        return None
+    nxt = _resync(buf, pos + 9 + used, size)
+    return nxt if nxt is not None and nxt < pos + 9 + length else None
+
+
 def _records(path: Path, rep: ScanReport) -> Iterator[Tuple[str, Any]]:
     """
     Read an MCAP file sequentially and tolerantly; yield its schemas, channels and messages.
@@ -318,6 +335,15 @@ def _records(path: Path, rep: ScanReport) -> Iterator[Tuple[str, Any]]:
                     pos = nxt
                     continue
                 yield from out
+                inner = _inside(buf, opcode, pos, length, stream.count, size)
+                if inner is not None:
+                    _note(rep, f'a record (opcode {opcode}) at byte {pos} claims {length} bytes '
+                               f'but a readable record starts at byte {inner} inside them')
+                    _LOG.warning('%s: the record at byte %d overruns the record at byte %d',
+                                 path, pos, inner)
+                    rep.damaged_bytes += pos + 9 + length - inner
+                    pos = inner
+                    continue
                 pos += 9 + length
                 rep.readable_bytes = pos
                 if opcode == Opcode.FOOTER:
