@@ -36,12 +36,17 @@ def compile_misses(module: ModuleType) -> int:
     """
     Kernel signatures of ``module`` that numba compiled in this process (not from its cache).
 
-    0 when numba is off.  Compare the count before and after a first call to tell whether the
-    call compiled kernels (seconds) or loaded them from the on-disk cache (milliseconds).
+    The kernels of a package are those of its modules, each counted once.  0 when numba is
+    off.  Compare the count before and after a first call to tell whether the call compiled
+    kernels (seconds) or loaded them from the on-disk cache (milliseconds).
     """
     total = 0
     for obj in vars(module).values():
+        if isinstance(obj, ModuleType):
+            if obj.__name__.startswith(module.__name__ + '.'):  # a module of the package
+                total += compile_misses(obj)
+            continue
         misses = getattr(getattr(obj, 'stats', None), 'cache_misses', None)
-        if misses is not None:
+        if misses is not None and getattr(obj, '__module__', None) == module.__name__:
             total += sum(misses.values())
     return total
