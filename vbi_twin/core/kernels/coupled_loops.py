@@ -17,7 +17,23 @@ from vbi_twin.core.jit import kernel
 
 from vbi_twin.core.kernels.contact import kinematics, surface, vehicle_step
 from vbi_twin.core.kernels.newmark import predict, structure_step
-from vbi_twin.core.kernels.operators import MAXW, scatter
+from vbi_twin.core.kernels.operators import operator_scratch, scatter
+
+
+@kernel
+def _step_scratch(n):
+    """Scratch arrays of :func:`_step_in_place` on ``n`` DOFs: u1, v1, a1, tmp, tmp2, load."""
+    return np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n)
+
+
+@kernel
+def _record(rec_n, rec_d, rec_w, u, out):
+    """Fill ``out[n_rec]`` with the recorded responses (:func:`record_operators`) of ``u``."""
+    for p in range(rec_n.shape[0]):
+        acc = 0.0
+        for i in range(rec_n[p]):
+            acc += rec_w[p, i] * u[rec_d[p, i]]
+        out[p] = acc
 
 
 @kernel
@@ -52,19 +68,11 @@ def run_steps(geo, edofs, prof, amp, wn, ph, kinks, mt, ct, ut, nm, veh, kin, u,
     """
     n = u.shape[0]
     nax = veh.shape[0]
-    dofs = np.zeros(MAXW, dtype=np.int64)
-    wts = np.zeros(MAXW)
-    buf = np.zeros(4)
-    buf2 = np.zeros(4)
+    dofs, wts, buf, buf2 = operator_scratch()
     up = np.zeros(n)
     vp = np.zeros(n)
     ap = np.zeros(n)
-    u1 = np.zeros(n)
-    v1 = np.zeros(n)
-    a1 = np.zeros(n)
-    tmp = np.zeros(n)
-    tmp2 = np.zeros(n)
-    load = np.zeros(n)
+    u1, v1, a1, tmp, tmp2, load = _step_scratch(n)
     x = np.zeros(nax)
     xdot = np.zeros(nax)
     xprev = np.zeros(nax)
@@ -120,11 +128,7 @@ def run_steps(geo, edofs, prof, amp, wn, ph, kinks, mt, ct, ut, nm, veh, kin, u,
             out_s[k, j] = surf[j, 0]
             if not math.isfinite(f[j]):
                 finite = False
-        for p in range(rec_n.shape[0]):
-            acc = 0.0
-            for i in range(rec_n[p]):
-                acc += rec_w[p, i] * u[rec_d[p, i]]
-            out_rec[k, p] = acc
+        _record(rec_n, rec_d, rec_w, u, out_rec[k])
         if not finite:
             return k + 1, total_iter
     return n_steps, total_iter
@@ -168,22 +172,14 @@ def predict_surfaces(geo, edofs, prof, amp, wn, ph, kinks, mt, ct, ut, nm, u, v,
 
     """
     n = u.shape[0]
-    dofs = np.zeros(MAXW, dtype=np.int64)
-    wts = np.zeros(MAXW)
-    buf = np.zeros(4)
-    buf2 = np.zeros(4)
+    dofs, wts, buf, buf2 = operator_scratch()
     uc = u.copy()
     vc = v.copy()
     ac = a.copy()
     up = np.zeros(n)
     vp = np.zeros(n)
     ap = np.zeros(n)
-    u1 = np.zeros(n)
-    v1 = np.zeros(n)
-    a1 = np.zeros(n)
-    tmp = np.zeros(n)
-    tmp2 = np.zeros(n)
-    load = np.zeros(n)
+    u1, v1, a1, tmp, tmp2, load = _step_scratch(n)
     dt = nm[6]
     n_block = xs.shape[0]
     for j in range(n_block):
@@ -215,16 +211,8 @@ def structure_steps(geo, edofs, patch, mt, ct, ut, nm, u, v, a, xs, fs, out_u, o
 
     """
     n = u.shape[0]
-    dofs = np.zeros(MAXW, dtype=np.int64)
-    wts = np.zeros(MAXW)
-    buf = np.zeros(4)
-    buf2 = np.zeros(4)
-    u1 = np.zeros(n)
-    v1 = np.zeros(n)
-    a1 = np.zeros(n)
-    tmp = np.zeros(n)
-    tmp2 = np.zeros(n)
-    load = np.zeros(n)
+    dofs, wts, buf, buf2 = operator_scratch()
+    u1, v1, a1, tmp, tmp2, load = _step_scratch(n)
     for j in range(xs.shape[0]):
         _step_in_place(geo, edofs, patch, mt, ct, ut, nm, u, v, a, xs[j], fs[j], load, u1, v1,
                        a1, tmp, tmp2, dofs, wts, buf, buf2)
@@ -311,11 +299,7 @@ def run_block_steps(geo, edofs, prof, amp, wn, ph, kinks, mt, ct, ut, nm, veh, k
                 out_s[k + j, i] = surfs[j, i, 0]
                 if not math.isfinite(fs[j, i]):
                     finite = False
-            for p in range(rec_n.shape[0]):
-                acc = 0.0
-                for i in range(rec_n[p]):
-                    acc += rec_w[p, i] * us[j, rec_d[p, i]]
-                out_rec[k + j, p] = acc
+            _record(rec_n, rec_d, rec_w, us[j], out_rec[k + j])
             if not finite:
                 return k + j + 1, exchanges
         for i in range(nax):

@@ -148,6 +148,12 @@ def operator(geo, edofs, x, patch, side, order, dofs, wts, buf, buf2):
 
 
 @kernel
+def operator_scratch():
+    """Scratch arrays of :func:`operator`: DOF indices, weights and two shape buffers."""
+    return np.zeros(MAXW, dtype=np.int64), np.zeros(MAXW), np.zeros(4), np.zeros(4)
+
+
+@kernel
 def sample(geo, edofs, vec, x, patch, side, order, dofs, wts, buf, buf2):
     """Evaluate the surface operator of ``order`` at ``x`` on the DOF vector ``vec``."""
     n = operator(geo, edofs, x, patch, side, order, dofs, wts, buf, buf2)
@@ -204,10 +210,7 @@ def influence_series(geo, edofs, patch, g, xs, loads):
     ``g = K^-1 q^T`` for a response ``q u`` (reciprocity), so that the response to downward
     loads ``W_j`` (N) at the axle positions ``xs[t, j]`` (m) is ``-sum_j W_j (P(x_j) g)``.
     """
-    dofs = np.zeros(MAXW, dtype=np.int64)
-    wts = np.zeros(MAXW)
-    buf = np.zeros(4)
-    buf2 = np.zeros(4)
+    dofs, wts, buf, buf2 = operator_scratch()
     out = np.zeros(xs.shape[0])
     for t in range(xs.shape[0]):
         acc = 0.0
