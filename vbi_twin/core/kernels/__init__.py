@@ -9,7 +9,7 @@ same functions for the in-process driver.
 
 :mod:`~vbi_twin.core.kernels.operators` holds the sparse surface operators,
 :mod:`~vbi_twin.core.kernels.contact` the wheel-road contact and the vehicle step,
-:mod:`~vbi_twin.core.kernels.newmark` the banded Newmark step of the structure and
+:mod:`~vbi_twin.core.kernels.banded` the banded Newmark step of the structure and
 :mod:`~vbi_twin.core.kernels.coupled_loops` the coupled loops.
 
 Array conventions
@@ -31,7 +31,7 @@ Banded matrices are stored in LAPACK upper form with 6 rows (half bandwidth 5).
 from vbi_twin.core.kernels.contact import kinematics, profile, surface, vehicle_step
 from vbi_twin.core.kernels.coupled_loops import (
     predict_surfaces, run_block_steps, run_steps, structure_steps, vehicle_steps)
-from vbi_twin.core.kernels.newmark import (
+from vbi_twin.core.kernels.banded import (
     BAND, band_cho_solve, band_for_kernels, band_matvec2, factor_for_kernels, predict,
     structure_step)
 from vbi_twin.core.kernels.operators import (

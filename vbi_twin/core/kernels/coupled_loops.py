@@ -16,7 +16,7 @@ import numpy as np
 from vbi_twin.core.jit import kernel
 
 from vbi_twin.core.kernels.contact import kinematics, surface, vehicle_step
-from vbi_twin.core.kernels.newmark import predict, structure_step
+from vbi_twin.core.kernels.banded import predict, structure_step
 from vbi_twin.core.kernels.operators import operator_scratch, scatter
 
 
