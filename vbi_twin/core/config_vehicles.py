@@ -1,0 +1,108 @@
+"""
+Configuration of the vehicles: their axles (sprung masses) and how they cross.
+
+All quantities are SI (REP 103): m, s, kg, N, Pa.  Vertical displacement is positive upward.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Tuple
+
+from vbi_twin.core.errors import ConfigError
+from vbi_twin.core.parameters import check
+
+
+@dataclass(frozen=True)
+class AxleConfig:
+    """
+    One sprung-mass axle: body ``M_v`` on spring ``k_v`` and damper ``c_v`` over wheel ``m_w``.
+
+    Attributes
+    ----------
+    offset : float
+        Distance (m) behind the front axle, >= 0.
+    body_mass : float
+        Sprung (body) mass M_v (kg).
+    wheel_mass : float
+        Unsprung (wheel/axle) mass m_w (kg), 0 allowed.
+    stiffness : float
+        Suspension stiffness k_v (N/m).
+    damping : float
+        Suspension damping c_v (N s/m).
+    interaction : bool
+        False makes the axle a moving constant force (M_v + m_w) g with no interaction.
+
+    """
+
+    offset: float = 0.0
+    body_mass: float = 1200.0
+    wheel_mass: float = 0.0
+    stiffness: float = 500e3
+    damping: float = 0.0
+    interaction: bool = True
+
+    def __post_init__(self) -> None:
+        check('axle.offset', self.offset)
+        check('axle.body_mass', self.body_mass)
+        check('axle.wheel_mass', self.wheel_mass)
+        if self.body_mass + self.wheel_mass <= 0.0:
+            raise ConfigError('axle.body_mass', self.body_mass,
+                              'a positive mass (body + wheel must carry a load)')
+        check('axle.stiffness', self.stiffness)
+        check('axle.damping', self.damping)
+        check('axle.interaction', self.interaction)
+
+    @property
+    def mass(self) -> float:
+        """Total axle mass M_v + m_w (kg)."""
+        return self.body_mass + self.wheel_mass
+
+
+@dataclass(frozen=True)
+class VehicleConfig:
+    """
+    A vehicle crossing the corridor at constant speed.
+
+    Attributes
+    ----------
+    preset : str
+        ``'hl93'`` (paper Table 3), ``'sprung_mass'`` (one axle from ``axles``),
+        ``'moving_force'`` (axles without interaction) or ``'custom'`` (``axles`` as given).
+    speed : float
+        Speed (m/s), > 0.  (100 km/h = 27.78 m/s.)
+    entry_time : float
+        Time (s) at which the vehicle starts moving from its start position.
+    direction : int
+        +1 drives toward +x (enters over slab 1), -1 toward -x (enters over slab 2).
+    start_gap : float
+        Distance (m) of rigid road between the front axle at entry and the corridor end.
+    axles : tuple of AxleConfig
+        Axles for ``sprung_mass``, ``moving_force`` and ``custom``; ignored for ``hl93``.
+    name : str
+        Label used in outputs and topics.
+
+    """
+
+    preset: str = 'hl93'
+    speed: float = 100.0 / 3.6
+    entry_time: float = 0.0
+    direction: int = 1
+    start_gap: float = 5.0
+    axles: Tuple[AxleConfig, ...] = ()
+    name: str = 'truck'
+
+    def __post_init__(self) -> None:
+        check('vehicle.preset', self.preset)
+        check('vehicle.speed', self.speed)
+        check('vehicle.entry_time', self.entry_time)
+        if isinstance(self.direction, bool) or self.direction not in (1, -1):
+            raise ConfigError('vehicle.direction', self.direction, '+1 or -1')
+        check('vehicle.start_gap', self.start_gap)
+        if not isinstance(self.axles, (tuple, list)) \
+                or not all(isinstance(a, AxleConfig) for a in self.axles):
+            raise ConfigError('vehicle.axles', self.axles, 'a list of axles')
+        if self.preset != 'hl93' and not self.axles:
+            raise ConfigError('vehicle.axles', self.axles,
+                              f'at least one axle for preset {self.preset!r}')
+        object.__setattr__(self, 'axles', tuple(self.axles))
