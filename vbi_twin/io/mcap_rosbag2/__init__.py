@@ -57,9 +57,10 @@ trailing bytes that strict readers reject.
 
 Modules
 -------
-:mod:`.definitions` constants, errors, ``.msg`` definitions and type hashes; :mod:`.qos` QoS
-profiles; :mod:`.writer` the writer; :mod:`.scan` the tolerant record scan; :mod:`.reader`
-:class:`Recording` and :func:`stream_messages`; :mod:`.recover` :func:`recover`;
+:mod:`.definitions` constants, errors, topic records, ``.msg`` definitions and type hashes;
+:mod:`.qos` QoS profiles; :mod:`.writer` the writer; :mod:`.stop_signals` closing it on
+SIGINT/SIGTERM; :mod:`.scan` the tolerant record scan; :mod:`.reader` :class:`Recording` and
+:func:`stream_messages`; :mod:`.recover` :func:`recover`;
 :mod:`.playback` replay timing.  Everything is imported from this package.
 """
 
@@ -67,14 +68,15 @@ from vbi_twin.io.mcap_rosbag2.definitions import (
     DEFAULT_CHUNK_SIZE, DEFINITION_SEPARATOR, DURATION_INFINITE_NS, MCAP_MAGIC,
     ROSBAG2_METADATA_VERSION, DefinitionNotFoundError, DefinitionResolver, McapError,
     McapWriteError, NotMcapError, PathLike, ament_prefixes, cdr_encoder, default_resolver,
-    full_type_name, split_type)
+    full_type_name, split_type, TopicInfo)
 from vbi_twin.io.mcap_rosbag2.playback import playback_schedule
 from vbi_twin.io.mcap_rosbag2.qos import QosLike, QosProfile, qos_profiles_yaml
 from vbi_twin.io.mcap_rosbag2.reader import (
     RecordedMessage, Recording, read_messages, stream_messages)
 from vbi_twin.io.mcap_rosbag2.recover import RecoveryReport, recover
 from vbi_twin.io.mcap_rosbag2.scan import ScanReport, check_mcap
-from vbi_twin.io.mcap_rosbag2.writer import Rosbag2McapWriter, TopicInfo, close_on_signals
+from vbi_twin.io.mcap_rosbag2.stop_signals import close_on_signals
+from vbi_twin.io.mcap_rosbag2.writer import Rosbag2McapWriter
 
 __all__ = [
     'DEFAULT_CHUNK_SIZE', 'DEFINITION_SEPARATOR', 'DURATION_INFINITE_NS', 'MCAP_MAGIC',

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 import logging
 import os
 from pathlib import Path
@@ -41,6 +42,21 @@ class McapWriteError(McapError, RuntimeError):
 
 class DefinitionNotFoundError(McapError, LookupError):
     """No ``.msg`` definition of a message type in the installed ROS packages."""
+
+
+@dataclass
+class TopicInfo:
+    """One recorded topic: type, schema text, QoS YAML, type hash and counts."""
+
+    name: str
+    type: str
+    definition: str
+    offered_qos_profiles: str
+    type_hash: str
+    message_count: int = 0
+    channel_id: int = 0
+    schema_encoding: str = 'ros2msg'
+    message_encoding: str = 'cdr'
 
 
 # --------------------------------------------------------------------------------------------

@@ -9,9 +9,8 @@ from typing import Any, Callable, Dict, Iterable, Iterator, List, Optional, Tupl
 
 import yaml
 
-from vbi_twin.io.mcap_rosbag2.definitions import McapError, PathLike
+from vbi_twin.io.mcap_rosbag2.definitions import McapError, PathLike, TopicInfo
 from vbi_twin.io.mcap_rosbag2.scan import ScanReport, _records, check_mcap
-from vbi_twin.io.mcap_rosbag2.writer import TopicInfo
 
 _LOG = logging.getLogger(__name__)
 

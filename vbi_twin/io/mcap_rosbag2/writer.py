@@ -2,18 +2,16 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 import logging
 import os
 from pathlib import Path
-import signal
 import threading
 import time
-from typing import Any, Callable, Dict, Mapping, Optional, Sequence, Tuple
+from typing import Any, Callable, Dict, Mapping, Optional, Tuple
 
 from vbi_twin.io.mcap_rosbag2.definitions import (
     DEFAULT_CHUNK_SIZE, ROSBAG2_METADATA_VERSION, DefinitionResolver, McapWriteError, PathLike,
-    default_resolver, full_type_name)
+    default_resolver, full_type_name, TopicInfo)
 from vbi_twin.io.mcap_rosbag2.qos import QosLike, _qos_from_yaml, _yaml, qos_profiles_yaml
 
 _LOG = logging.getLogger(__name__)
@@ -22,25 +20,6 @@ _LOG = logging.getLogger(__name__)
 _CHUNK_AGE_FRACTION = 0.8
 #: Period of the background flush check, as a fraction of ``flush_interval_s``.
 _POLL_FRACTION = 0.1
-
-
-# --------------------------------------------------------------------------------------------
-# Writer
-# --------------------------------------------------------------------------------------------
-
-@dataclass
-class TopicInfo:
-    """One recorded topic: type, schema text, QoS YAML, type hash and counts."""
-
-    name: str
-    type: str
-    definition: str
-    offered_qos_profiles: str
-    type_hash: str
-    message_count: int = 0
-    channel_id: int = 0
-    schema_encoding: str = 'ros2msg'
-    message_encoding: str = 'cdr'
 
 
 def _library_id() -> str:
@@ -378,48 +357,3 @@ class Rosbag2McapWriter:
                 self._stream.close()
         if self._thread is not None and self._thread is not threading.current_thread():
             self._thread.join(timeout=5.0)
-
-
-def close_on_signals(writer: Rosbag2McapWriter,
-                     signals: Sequence[int] = (signal.SIGINT, signal.SIGTERM)
-                     ) -> Callable[[], None]:
-    """
-    Finish ``writer`` on SIGINT/SIGTERM, then let the previous handler act.
-
-    For a process that owns a writer and no other signal handling (a ROS node closes its
-    writer in its own shutdown path instead).  The previous handler runs after the file is
-    finished: the default SIGINT handler raises KeyboardInterrupt; for the default SIGTERM
-    action the process exits with status 128 + 15.  A signal the process ignores (SIG_IGN,
-    e.g. SIGINT in a job a shell started in the background) stays ignored and the writer goes
-    on.  Call from the main thread.  Returns a function that restores the previous handlers.
-    """
-    previous = {}
-
-    def act(signum: int, frame: Any) -> None:
-        try:
-            writer.close()
-        finally:
-            prev = previous.get(signum)
-            if callable(prev):
-                prev(signum, frame)
-            elif prev != signal.SIG_IGN:
-                raise SystemExit(128 + signum)
-
-    def handler(signum: int, frame: Any) -> None:
-        if getattr(writer, '_busy', False):     # inside write(): finish the message first
-            writer._deferred = lambda: act(signum, frame)
-            return
-        act(signum, frame)
-
-    for s in signals:
-        prev = signal.getsignal(s)
-        if prev == signal.SIG_IGN:
-            continue        # closing the file and writing on would fail the writer
-        previous[s] = prev
-        signal.signal(s, handler)
-
-    def restore() -> None:
-        for s, prev in previous.items():
-            signal.signal(s, prev)
-
-    return restore
