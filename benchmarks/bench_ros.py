@@ -35,7 +35,7 @@ import ros_floor  # (benchmarks/ is on sys.path when this script runs)
 
 from vbi_twin.core.config import VbiConfig, with_overrides
 from vbi_twin.core.simulate import simulate
-from vbi_twin.io.config import load_config
+from vbi_twin.io.config_files import load_config
 
 ROOT = Path(__file__).resolve().parents[1]
 CASE = str(ROOT / 'config' / 'la_son_tuy_loan.yaml')

@@ -32,7 +32,7 @@ import numpy as np
 
 from vbi_twin.core.stream import TrafficStream
 from vbi_twin.core.traffic import vehicles_from_records
-from vbi_twin.io.config import load_config
+from vbi_twin.io.config_files import load_config
 from vbi_twin.io.traffic import FeedStats, read_csv
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))

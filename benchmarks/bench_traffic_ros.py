@@ -39,7 +39,7 @@ from bench_traffic import feed_lines  # noqa: E402  (benchmarks/ is no package)
 
 from vbi_twin.core.stream import TrafficStream  # noqa: E402
 from vbi_twin.core.traffic import vehicles_from_records  # noqa: E402
-from vbi_twin.io.config import load_config  # noqa: E402
+from vbi_twin.io.config_files import load_config  # noqa: E402
 from vbi_twin.io.traffic import read_csv  # noqa: E402
 
 CASE = ROOT / 'config' / 'la_son_tuy_loan.yaml'

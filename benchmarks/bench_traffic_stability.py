@@ -27,7 +27,7 @@ from typing import Iterator
 from vbi_twin.core.errors import DivergenceError
 from vbi_twin.core.stream import TrafficStream
 from vbi_twin.core.traffic import vehicles_from_records
-from vbi_twin.io.config import load_config
+from vbi_twin.io.config_files import load_config
 from vbi_twin.io.traffic import read_csv
 
 

@@ -9,7 +9,7 @@ import sys
 from typing import Any
 
 from vbi_twin.core.config import VbiConfig
-from vbi_twin.io.config import load_config, to_dict
+from vbi_twin.io.config_files import load_config, to_dict
 
 
 def add_config_args(parser: argparse.ArgumentParser) -> None:

@@ -16,7 +16,7 @@ from vbi_twin.core.config import VbiConfig
 from vbi_twin.core.jit import compile_misses
 from vbi_twin.core.model import build_model, Model
 from vbi_twin.core.simulate import require_result, simulate
-from vbi_twin.io.config import dump_yaml
+from vbi_twin.io.config_files import dump_yaml
 from vbi_twin.io.describe import describe
 from vbi_twin.io.histories import write_histories
 from vbi_twin.io.outputs import check_output_dir

@@ -26,7 +26,7 @@ from vbi_twin.commands.launch_result import BRIDGE, MONITOR, RECORDER
 from vbi_twin.core.config import VbiConfig, with_overrides
 from vbi_twin.core.errors import ConfigError
 from vbi_twin.core.slots import MAX_AXLES
-from vbi_twin.io.config import from_params, to_params
+from vbi_twin.io.config_files import from_params, to_params
 
 _NAME = re.compile(r'^[A-Za-z][A-Za-z0-9_]*$')
 #: CPU niceness of the recorder process: the bridge and the trucks set the pace.

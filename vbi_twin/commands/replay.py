@@ -128,7 +128,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
 
 
 def _resimulate(args: argparse.Namespace, rec: Any) -> int:
-    from vbi_twin.io.config import load_config
+    from vbi_twin.io.config_files import load_config
     from vbi_twin.io.resimulate import ResimulateError, resimulate
     base = load_config(args.config) if args.config else None
     try:

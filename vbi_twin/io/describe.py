@@ -11,7 +11,7 @@ from typing import List, Tuple
 
 from vbi_twin.core.config import VbiConfig
 from vbi_twin.core.parameters import param_for
-from vbi_twin.io.config import to_params
+from vbi_twin.io.config_files import to_params
 
 
 def unit_and_allowed(key: str) -> Tuple[str, str]:
