@@ -195,14 +195,19 @@ def plot_speed(run: StudyRun, out_dir: Path, reference: Sequence[Tuple[float, fl
     for x, y, text in reference:
         ax.plot([x], [y], 'kx', ms=9, mew=2)
         ax.annotate(text, (x, y), textcoords='offset points', xytext=(6, 6), fontsize=8)
+    return _save_against_speed(fig, ax, run, '1+IM', out_dir / 'speed.png')
+
+
+def _save_against_speed(fig: Figure, ax: Any, run: StudyRun, ylabel: str, path: Path) -> Path:
+    """Finish a one-axes figure of 1+IM against the study's speeds and save it."""
     _aashto(ax)
     ax.set_xlabel(run.plan.spec.label)
-    ax.set_ylabel('1+IM')
+    ax.set_ylabel(ylabel)
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8, ncol=2)
     ax.set_title(run.plan.spec.title, fontsize=10)
     fig.tight_layout()
-    return _save(fig, out_dir / 'speed.png')
+    return _save(fig, path)
 
 
 def plot_roughness(run: StudyRun, out_dir: Path) -> Path:
@@ -224,14 +229,7 @@ def plot_roughness(run: StudyRun, out_dir: Path) -> Path:
         ax.plot(v, [p[1] for p in pts], color=col, marker='o', ms=4, label=f'{var} mean ({n})')
         ax.plot(v, [p[2] for p in pts], color=col, ls='--', marker='^', ms=4,
                 label=f'{var} 95th percentile')
-    _aashto(ax)
-    ax.set_xlabel(run.plan.spec.label)
-    ax.set_ylabel('1+IM (deflection)')
-    ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8, ncol=2)
-    ax.set_title(run.plan.spec.title, fontsize=10)
-    fig.tight_layout()
-    return _save(fig, out_dir / 'roughness.png')
+    return _save_against_speed(fig, ax, run, '1+IM (deflection)', out_dir / 'roughness.png')
 
 
 def plot_diagnostics(run: StudyRun, out_dir: Path,
