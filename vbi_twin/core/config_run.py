@@ -11,7 +11,7 @@ from typing import Optional, Tuple
 
 from vbi_twin.core import newmark
 from vbi_twin.core.errors import ConfigError
-from vbi_twin.core.parameters import check
+from vbi_twin.core.parameters import check_fields
 
 
 @dataclass(frozen=True)
@@ -50,13 +50,8 @@ class ProfileConfig:
     n_harmonics: int = 400
 
     def __post_init__(self) -> None:
-        check('profile.kind', self.kind)
-        check('profile.position', self.position)
-        check('profile.height', self.height)
-        check('profile.length', self.length)
-        check('profile.iso_class', self.iso_class)
-        check('profile.seed', self.seed)
-        check('profile.n_harmonics', self.n_harmonics)
+        check_fields('profile', self, ('kind', 'position', 'height', 'length', 'iso_class', 'seed',
+                                       'n_harmonics'))
 
 
 @dataclass(frozen=True)
@@ -115,21 +110,13 @@ class SolverConfig:
     max_steps: int = 20_000_000
 
     def __post_init__(self) -> None:
-        check('solver.dt', self.dt)
-        check('solver.free_vibration', self.free_vibration)
-        check('solver.coupling', self.coupling)
-        check('solver.block_steps', self.block_steps)
-        check('solver.tolerance', self.tolerance)
-        check('solver.max_iterations', self.max_iterations)
-        check('solver.damping_ratios', self.damping_ratios)
-        check('solver.damping_modes', self.damping_modes)
+        check_fields('solver', self, ('dt', 'free_vibration', 'coupling', 'block_steps',
+                                      'tolerance', 'max_iterations', 'damping_ratios',
+                                      'damping_modes'))
         if self.damping_modes[0] == self.damping_modes[1]:
             raise ConfigError('solver.damping_modes', self.damping_modes,
                               'two different mode numbers')
         object.__setattr__(self, 'damping_ratios', tuple(self.damping_ratios))
         object.__setattr__(self, 'damping_modes', tuple(self.damping_modes))
-        check('solver.patch_length', self.patch_length)
-        check('solver.gravity', self.gravity)
-        check('solver.newmark_gamma', self.newmark_gamma)
-        check('solver.duration', self.duration)
-        check('solver.max_steps', self.max_steps)
+        check_fields('solver', self, ('patch_length', 'gravity', 'newmark_gamma', 'duration',
+                                      'max_steps'))

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 from typing import Optional
 
 from vbi_twin.core.errors import ConfigError
-from vbi_twin.core.parameters import check
+from vbi_twin.core.parameters import check, check_fields
 
 
 @dataclass(frozen=True)
@@ -43,12 +43,7 @@ class DeckConfig:
     n_elements: int = 40
 
     def __post_init__(self) -> None:
-        check('deck.span', self.span)
-        check('deck.area', self.area)
-        check('deck.inertia', self.inertia)
-        check('deck.modulus', self.modulus)
-        check('deck.density', self.density)
-        check('deck.n_elements', self.n_elements)
+        check_fields('deck', self, ('span', 'area', 'inertia', 'modulus', 'density', 'n_elements'))
         if self.n_elements % 2:
             raise ConfigError('deck.n_elements', self.n_elements,
                               'an even integer (a node must sit at midspan)')
@@ -98,15 +93,8 @@ class SlabConfig:
     shear_coefficient: float = 5.0 / 6.0
 
     def __post_init__(self) -> None:
-        check('slab.length', self.length)
-        check('slab.thickness', self.thickness)
-        check('slab.width', self.width)
-        check('slab.modulus', self.modulus)
-        check('slab.density', self.density)
-        check('slab.poisson', self.poisson)
-        check('slab.n_elements', self.n_elements)
-        check('slab.theory', self.theory)
-        check('slab.shear_coefficient', self.shear_coefficient)
+        check_fields('slab', self, ('length', 'thickness', 'width', 'modulus', 'density',
+                                    'poisson', 'n_elements', 'theory', 'shear_coefficient'))
 
     @property
     def area(self) -> float:
@@ -162,12 +150,8 @@ class SoilConfig:
     mass: Optional[float] = None
 
     def __post_init__(self) -> None:
-        check('soil.modulus', self.modulus)
-        check('soil.poisson', self.poisson)
-        check('soil.density', self.density)
-        check('soil.depth', self.depth)
-        check('soil.mapping', self.mapping)
-        check('soil.shear_stiffness', self.shear_stiffness)
+        check_fields('soil', self, ('modulus', 'poisson', 'density', 'depth', 'mapping',
+                                    'shear_stiffness'))
         if self.mapping == 'direct' and self.winkler is None:
             raise ConfigError('soil.winkler', None, "a number >= 0 when soil.mapping = 'direct'")
         check('soil.winkler', self.winkler)

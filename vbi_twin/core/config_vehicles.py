@@ -10,7 +10,7 @@ from dataclasses import dataclass
 from typing import Tuple
 
 from vbi_twin.core.errors import ConfigError
-from vbi_twin.core.parameters import check
+from vbi_twin.core.parameters import check, check_fields
 
 
 @dataclass(frozen=True)
@@ -43,15 +43,11 @@ class AxleConfig:
     interaction: bool = True
 
     def __post_init__(self) -> None:
-        check('axle.offset', self.offset)
-        check('axle.body_mass', self.body_mass)
-        check('axle.wheel_mass', self.wheel_mass)
+        check_fields('axle', self, ('offset', 'body_mass', 'wheel_mass'))
         if self.body_mass + self.wheel_mass <= 0.0:
             raise ConfigError('axle.body_mass', self.body_mass,
                               'a positive mass (body + wheel must carry a load)')
-        check('axle.stiffness', self.stiffness)
-        check('axle.damping', self.damping)
-        check('axle.interaction', self.interaction)
+        check_fields('axle', self, ('stiffness', 'damping', 'interaction'))
 
     @property
     def mass(self) -> float:
@@ -93,9 +89,7 @@ class VehicleConfig:
     name: str = 'truck'
 
     def __post_init__(self) -> None:
-        check('vehicle.preset', self.preset)
-        check('vehicle.speed', self.speed)
-        check('vehicle.entry_time', self.entry_time)
+        check_fields('vehicle', self, ('preset', 'speed', 'entry_time'))
         if isinstance(self.direction, bool) or self.direction not in (1, -1):
             raise ConfigError('vehicle.direction', self.direction, '+1 or -1')
         check('vehicle.start_gap', self.start_gap)

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import math
-from typing import Any, Dict, Optional, Tuple
+from typing import Any, Dict, Optional, Sequence, Tuple
 
 from vbi_twin.core.errors import ConfigError
 
@@ -253,6 +253,12 @@ PARAMS: Dict[str, Param] = {p.key: p for p in PARAMETERS}
 def check(key: str, value: Any) -> None:
     """Check ``value`` against the table entry of ``key`` (raises :class:`ConfigError`)."""
     PARAMS[key].check(value)
+
+
+def check_fields(section: str, obj: Any, names: Sequence[str]) -> None:
+    """Check the fields ``names`` of ``obj``, in order, against the entries ``section.name``."""
+    for name in names:
+        check(f'{section}.{name}', getattr(obj, name))
 
 
 def param_for(flat_key: str) -> Optional[Param]:
