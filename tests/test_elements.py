@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from vbi_twin.core import elements
+from vbi_twin.core import elements, kernels
 
 
 def _rigid_modes(le, alpha=0.0):
@@ -72,8 +72,10 @@ def test_hermite_shapes_reproduce_cubic():
     w = lambda x: a + b * x + c * x ** 2 + d * x ** 3  # noqa: E731
     dw = lambda x: b + 2 * c * x + 3 * d * x ** 2  # noqa: E731
     dofs = np.array([w(0), dw(0), w(le), dw(le)])
+    n, dn, ddn = np.zeros(4), np.zeros(4), np.zeros(4)
     for xi in (0.0, 0.25, 0.6, 1.0):
-        n, dn, ddn = elements.hermite(xi, le)
+        for deriv, out in enumerate((n, dn, ddn)):
+            kernels.shape(xi, le, 0.0, deriv, out)    # phi = 0: cubic Hermite
         x = xi * le
         assert math.isclose(n @ dofs, w(x), rel_tol=1e-12, abs_tol=1e-12)
         assert math.isclose(dn @ dofs, dw(x), rel_tol=1e-12, abs_tol=1e-12)

@@ -21,7 +21,7 @@ import yaml
 from vbi_twin.io.mcap_rosbag2 import (
     DefinitionNotFoundError, DefinitionResolver, McapWriteError, NotMcapError, QosProfile,
     Recording, Rosbag2McapWriter, ScanReport, cdr_encoder, check_mcap, playback_schedule,
-    qos_profiles_yaml, read_messages, recover, stream_messages)
+    qos_profiles_yaml, recover, stream_messages)
 
 ROOT = Path(__file__).resolve().parents[1]
 JS_DIR = ROOT / 'tests' / 'js'
@@ -361,7 +361,7 @@ def test_not_mcap_is_refused(tmp_path):
     with pytest.raises(NotMcapError):
         check_mcap(p)
     with pytest.raises(NotMcapError):
-        read_messages(p)
+        Recording(p)
     with pytest.raises(NotMcapError):
         recover(p, tmp_path / 'y.mcap')
     empty = tmp_path / 'empty.mcap'

@@ -215,22 +215,3 @@ def timoshenko_frame(ea: float, ei: float, kga: float, rho_a: float, rho_i: floa
     m[0, 0] = m[3, 3] = rho_a * le / 3.0
     m[0, 3] = m[3, 0] = rho_a * le / 6.0
     return k, m
-
-
-def hermite(xi: float, le: float) -> tuple:
-    """
-    Cubic Hermite shape functions and their x-derivatives at ``xi`` in [0, 1].
-
-    Returns
-    -------
-    (n, dn, ddn) : tuple of 4-vectors
-        ``w``, ``dw/dx`` and ``d2w/dx2`` weights for the DOFs ``(w_i, theta_i, w_j, theta_j)``.
-
-    """
-    x2, x3 = xi * xi, xi ** 3
-    n = np.array([1 - 3 * x2 + 2 * x3, le * (xi - 2 * x2 + x3), 3 * x2 - 2 * x3, le * (x3 - x2)])
-    dn = np.array([(-6 * xi + 6 * x2) / le, 1 - 4 * xi + 3 * x2, (6 * xi - 6 * x2) / le,
-                   3 * x2 - 2 * xi])
-    ddn = np.array([(-6 + 12 * xi) / le ** 2, (-4 + 6 * xi) / le, (6 - 12 * xi) / le ** 2,
-                    (6 * xi - 2) / le])
-    return n, dn, ddn

@@ -9,7 +9,7 @@ cases, draws the figures and writes the report is :mod:`vbi_twin.study`.
 
 from vbi_twin.core.parametric.analysis import (curves, mapping_metrics, MappingMetrics,
                                                MONOTONE_TOLERANCE, PAPER_AMPLITUDE, PAPER_BAND,
-                                               percentile95, roughness_summary, rows_of,
+                                               percentile95, roughness_summary,
                                                variant_curve)
 from vbi_twin.core.parametric.paper import Comparison, paper_comparison
 from vbi_twin.core.parametric.plan import (diagnostic_variants, estimated_cost, history_values,
@@ -32,6 +32,6 @@ __all__ = [
     'StudySpec', 'Variant', 'curves', 'diagnostic_variants', 'estimated_cost', 'grid',
     'history_values', 'mapping_metrics', 'mapping_variants', 'paper_comparison',
     'parse_speeds', 'parse_values', 'percentile95', 'plan_chunks', 'plan_study',
-    'roughness_base', 'roughness_summary', 'rows_of', 'run_case', 'run_chunk', 'soil_label',
+    'roughness_base', 'roughness_summary', 'run_case', 'run_chunk', 'soil_label',
     'speed_variants', 'structure_key', 'variant_curve', 'with_speed',
 ]

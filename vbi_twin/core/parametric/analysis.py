@@ -10,14 +10,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import math
-from typing import Any, Dict, Iterable, List, Optional, Sequence, Tuple
+from typing import Any, Dict, Iterable, List, Sequence, Tuple
 
 import numpy as np
-
-
-def rows_of(rows: Iterable[Dict[str, Any]], variant: Optional[str] = None) -> List[dict]:
-    """Rows of one variant (all when ``variant`` is None)."""
-    return [r for r in rows if variant is None or r['variant'] == variant]
 
 
 def curves(rows: Iterable[Dict[str, Any]], variant: str, y: str = 'impact_factor'

@@ -72,7 +72,7 @@ from vbi_twin.io.mcap_rosbag2.definitions import (
 from vbi_twin.io.mcap_rosbag2.playback import playback_schedule
 from vbi_twin.io.mcap_rosbag2.qos import QosLike, QosProfile, qos_profiles_yaml
 from vbi_twin.io.mcap_rosbag2.reader import (
-    RecordedMessage, Recording, read_messages, stream_messages)
+    RecordedMessage, Recording, stream_messages)
 from vbi_twin.io.mcap_rosbag2.recover import RecoveryReport, recover
 from vbi_twin.io.mcap_rosbag2.scan import ScanReport, check_mcap
 from vbi_twin.io.mcap_rosbag2.stop_signals import close_on_signals
@@ -84,5 +84,5 @@ __all__ = [
     'McapWriteError', 'NotMcapError', 'PathLike', 'QosLike', 'QosProfile', 'RecordedMessage',
     'Recording', 'RecoveryReport', 'Rosbag2McapWriter', 'ScanReport', 'TopicInfo',
     'ament_prefixes', 'cdr_encoder', 'check_mcap', 'close_on_signals', 'default_resolver',
-    'full_type_name', 'playback_schedule', 'qos_profiles_yaml', 'read_messages', 'recover',
+    'full_type_name', 'playback_schedule', 'qos_profiles_yaml', 'recover',
     'split_type', 'stream_messages']

@@ -187,22 +187,3 @@ class Recording:
             raise McapError(f'{topic}: schema encoding {info.schema_encoding!r} cannot be '
                             'decoded (ros2msg only)')
         return generate_dynamic(info.type, info.definition)[info.type]
-
-
-def read_messages(path: PathLike, topics: Optional[Iterable[str]] = None,
-                  time_order: bool = True) -> Tuple[List[RecordedMessage], ScanReport]:
-    """
-    Read every readable message of an MCAP file.
-
-    Returns the messages and a :class:`ScanReport`; a truncated or damaged file gives the
-    messages of its intact chunks and ``report.complete == False`` with
-    ``report.describe()`` saying what is readable (also logged as a warning).
-
-    Raises
-    ------
-    NotMcapError
-        The file is not an MCAP file.
-
-    """
-    rec = Recording(path)
-    return list(rec.messages(topics, time_order)), rec.report
