@@ -20,6 +20,11 @@ or output paths (nothing is started), or a node rejected a parameter; 130/143 in
 SIGINT/SIGTERM.  Nodes are stopped with SIGTERM (a node then finishes: it writes its result
 and exits 0; one still importing its modules just ends), then SIGKILL after
 ``--kill-timeout``.
+
+The parts: :mod:`~vbi_twin.commands.launch_checks` (options and the run directory),
+:mod:`~vbi_twin.commands.launch_plan` (configuration, node processes, params file),
+:mod:`~vbi_twin.commands.launch_supervise` (start, watch, stop) and
+:mod:`~vbi_twin.commands.launch_result` (the result and the verdict on the run).
 """
 
 from __future__ import annotations
