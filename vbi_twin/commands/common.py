@@ -54,3 +54,17 @@ def print_json(obj: Any) -> None:
 def config_json(cfg: VbiConfig) -> dict:
     """Return the resolved configuration as a JSON-able mapping."""
     return to_dict(cfg)
+
+
+def error_line(text: str) -> None:
+    """Write ``vbi-twin: text`` on stderr."""
+    sys.stderr.write(f'vbi-twin: {text}\n')
+
+
+def open_error(exc: Exception) -> int:
+    """Report an error of opening an input recording; return the exit code (2)."""
+    if isinstance(exc, (FileNotFoundError, IsADirectoryError, PermissionError)):
+        error_line(f'cannot read {exc.filename}: {exc.strerror}')
+    else:
+        error_line(str(exc))
+    return 2

@@ -15,7 +15,8 @@ import sys
 import time
 from typing import Dict, List, Optional
 
-from vbi_twin.commands.common import add_config_args, config_from_args, print_json
+from vbi_twin.commands.common import (add_config_args, config_from_args, error_line, open_error,
+                                      print_json)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -68,19 +69,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=cmd_view)
 
 
-def _err(text: str) -> None:
-    sys.stderr.write(f'vbi-twin: {text}\n')
-
-
-def _open_error(exc: Exception) -> int:
-    """Report an error of opening an input recording; return the exit code (2)."""
-    if isinstance(exc, (FileNotFoundError, IsADirectoryError, PermissionError)):
-        _err(f'cannot read {exc.filename}: {exc.strerror}')
-    else:
-        _err(str(exc))
-    return 2
-
-
 def cmd_recover(args: argparse.Namespace) -> int:
     """Rewrite the readable messages of ``broken`` into ``fixed``."""
     from vbi_twin.io.mcap_rosbag2 import McapError, McapWriteError, recover
@@ -89,10 +77,10 @@ def cmd_recover(args: argparse.Namespace) -> int:
         check_output(args.fixed, [args.broken])
         rep = recover(args.broken, args.fixed)
     except (OutputPathError, McapWriteError) as exc:
-        _err(str(exc))
+        error_line(str(exc))
         return 2
     except (OSError, McapError) as exc:
-        return _open_error(exc)
+        return open_error(exc)
     if args.json:
         src = rep.source
         print_json({'input': src.path, 'complete': src.complete, 'problem': src.problem,
@@ -103,7 +91,7 @@ def cmd_recover(args: argparse.Namespace) -> int:
     else:
         sys.stdout.write(rep.describe() + '\n')
     if rep.messages == 0:
-        _err('no readable messages')
+        error_line('no readable messages')
         return 1
     return 0
 
@@ -114,7 +102,7 @@ def cmd_info(args: argparse.Namespace) -> int:
     try:
         rec = Recording(args.file)
     except (OSError, McapError) as exc:
-        return _open_error(exc)
+        return open_error(exc)
     rep = rec.report
     topics = {n: {'type': t.type, 'messages': t.message_count, 'type_hash': t.type_hash}
               for n, t in rec.topics.items()}
@@ -159,28 +147,28 @@ def cmd_to_rrd(args: argparse.Namespace) -> int:
     try:
         check_output(args.out, [args.file])
     except OutputPathError as exc:
-        _err(str(exc))
+        error_line(str(exc))
         return 2
     try:
         rep = mcap_to_rrd(args.file, args.out, exaggeration=args.exaggeration,
                           points_rate_hz=args.points_rate, roles=roles)
     except OutputPathError as exc:
-        _err(str(exc))
+        error_line(str(exc))
         return 2
     except RerunSinkError as exc:
-        _err(str(exc))
+        error_line(str(exc))
         return 1
     except (OSError, McapError) as exc:
-        return _open_error(exc)
+        return open_error(exc)
     src = rep.source
     if not src.messages:
-        _err(f'nothing readable in {src.path}: {src.problem or "it holds no message"}; '
-             'nothing written')
+        error_line(f'nothing readable in {src.path}: {src.problem or "it holds no message"}; '
+                   'nothing written')
         return 1
     if not src.complete:
-        _err('the recording is incomplete; converted what is readable: ' + src.describe())
+        error_line('the recording is incomplete; converted what is readable: ' + src.describe())
     if rep.malformed:
-        _err(f'{rep.malformed} malformed messages skipped (first: {rep.malformed_first})')
+        error_line(f'{rep.malformed} malformed messages skipped (first: {rep.malformed_first})')
     if args.json:
         print_json({'input': src.path, 'output': rep.output,
                     'complete': src.complete, 'problem': src.problem,
@@ -191,7 +179,7 @@ def cmd_to_rrd(args: argparse.Namespace) -> int:
     else:
         sys.stdout.write(rep.describe() + (f'\nwrote {rep.output}\n' if rep.output else '\n'))
     if rep.output is None:
-        _err('none of the topics is a twin topic; nothing written')
+        error_line('none of the topics is a twin topic; nothing written')
         return 1
     return 0
 
@@ -209,7 +197,7 @@ def cmd_view(args: argparse.Namespace) -> int:
         try:
             check_output(rrd)
         except OutputPathError as exc:
-            _err(str(exc))
+            error_line(str(exc))
             return 2
     cfg = config_from_args(args)
     model = build_model(cfg)
@@ -221,7 +209,7 @@ def cmd_view(args: argparse.Namespace) -> int:
                                    exaggeration=args.exaggeration,
                                    shape_rate_hz=args.shape_rate)
     except RerunSinkError as exc:
-        _err(str(exc))
+        error_line(str(exc))
         return 1
     summary = res.summary()
     out = {**summary, 'rows': counts, 'exaggeration': sink.exaggeration,

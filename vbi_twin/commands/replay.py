@@ -26,7 +26,7 @@ import signal
 import sys
 from typing import Any, Dict
 
-from vbi_twin.commands.common import add_config_args, print_json
+from vbi_twin.commands.common import add_config_args, error_line, open_error, print_json
 from vbi_twin.core.errors import ConfigError
 
 
@@ -68,10 +68,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=cmd_replay)
 
 
-def _err(text: str) -> None:
-    sys.stderr.write(f'vbi-twin: {text}\n')
-
-
 def _check_args(args: argparse.Namespace) -> None:
     if not args.resimulate:
         used = [flag for flag, on in (('--config', args.config), ('--set', args.overrides),
@@ -91,21 +87,14 @@ def _check_args(args: argparse.Namespace) -> None:
 
 def _open(path: str) -> Any:
     """Open the recording; return it or an exit code (message on stderr)."""
-    from vbi_twin.io.mcap_rosbag2 import McapError, NotMcapError, Recording
+    from vbi_twin.io.mcap_rosbag2 import McapError, Recording
     try:
         rec = Recording(path)
-    except NotMcapError as exc:
-        _err(str(exc))
-        return 2
-    except (FileNotFoundError, IsADirectoryError, PermissionError) as exc:
-        _err(f'cannot read {exc.filename}: {exc.strerror}')
-        return 2
     except (OSError, McapError) as exc:
-        _err(str(exc))
-        return 2
+        return open_error(exc)
     if not rec.complete:
-        _err('the recording is incomplete or damaged; using what is readable: '
-             + rec.report.describe())
+        error_line('the recording is incomplete or damaged; using what is readable: '
+                   + rec.report.describe())
     return rec
 
 
@@ -117,7 +106,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
         try:
             check_output(args.record, [args.file])
         except OutputPathError as exc:
-            _err(str(exc))
+            error_line(str(exc))
             return 2
     rec = _open(args.file)
     if isinstance(rec, int):
@@ -135,11 +124,11 @@ def _resimulate(args: argparse.Namespace, rec: Any) -> int:
         rep = resimulate(rec.path, config=base, config_label=', '.join(args.config),
                          overrides=args.overrides, record=args.record, recording=rec)
     except ResimulateError as exc:
-        _err(str(exc))
+        error_line(str(exc))
         return 1
     if not rep.config_stored and base is None:
-        _err('the recording does not store its configuration: the bridge and the vehicle '
-             'parameters are those of the built-in case study (give --config FILE)')
+        error_line('the recording does not store its configuration: the bridge and the vehicle '
+                   'parameters are those of the built-in case study (give --config FILE)')
     if args.json:
         print_json(rep.to_dict())
     else:
@@ -152,7 +141,7 @@ def _play(args: argparse.Namespace, rec: Any) -> int:
     from vbi_twin.io.ros_replay import Player, plan
     play_plan = plan(rec, args.topics, clock=not args.no_clock)  # logs what it skips
     if not play_plan.topics:
-        _err('nothing to replay: no readable messages on a topic that can be published')
+        error_line('nothing to replay: no readable messages on a topic that can be published')
         return 1
     player = Player(rec, play_plan, rate=args.rate, start_s=args.start, loop=args.loop,
                     clock_rate_hz=args.clock_rate, domain_id=args.domain_id)
@@ -169,7 +158,7 @@ def _play(args: argparse.Namespace, rec: Any) -> int:
         for s, h in old.items():
             signal.signal(s, h)
     if rep.unmatched:
-        _err('no subscriber after --wait-for-subscribers on: ' + ', '.join(rep.unmatched))
+        error_line('no subscriber after --wait-for-subscribers on: ' + ', '.join(rep.unmatched))
     if args.json:
         print_json({'file': str(rec.path), 'complete': rec.complete,
                     'problem': rec.report.problem, 'published': rep.published,
@@ -181,6 +170,6 @@ def _play(args: argparse.Namespace, rec: Any) -> int:
     else:
         sys.stdout.write(rep.describe() + '\n')
     if not rep.messages and not rep.interrupted:
-        _err(f'no message to replay after --start {args.start:g} s')
+        error_line(f'no message to replay after --start {args.start:g} s')
         return 1
     return 0
