@@ -11,7 +11,7 @@ import numpy as np
 from vbi_twin.commands.common import add_config_args, config_from_args, config_json, print_json
 from vbi_twin.core.model import build_model, Model
 from vbi_twin.core.simulate import require_result, simulate, warm_up
-from vbi_twin.io.config import dump_yaml
+from vbi_twin.io.config_files import dump_yaml
 from vbi_twin.io.describe import describe
 from vbi_twin.io.histories import write_histories
 from vbi_twin.io.outputs import check_output_dir
