@@ -6,15 +6,20 @@ traffic stream (vehicles that come and go) is carried on ``n`` *slots*, placehol
 ``slot00``, ``slot01``, ... of ``max_axles`` axles each: a vehicle that enters takes a free
 slot, its axles the first axles of the slot; the axles of a free slot (and the unused axles of
 a taken one) are parked at :data:`PARK`, far off the corridor, with no load, where they change
-nothing.  A slot that is released stays free for :data:`QUARANTINE` steps before it is taken
-again, so that the kinematics announced ahead for it never mix two vehicles.
+nothing.  A slot that is released stays free for :data:`QUARANTINE` steps (and up to the
+next block boundary) before it is taken again, so that no step's state and the kinematics after
+it mix two vehicles in one slot.
+
+On the block exchange (blocks of ``K`` steps) the vehicles take and leave their slots only at
+block boundaries, as in the in-process stream with the same ``K``
+(:class:`~vbi_twin.core.stream.VehicleSchedule`).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 import logging
-from typing import Any, Callable, Dict, Iterable, List, Optional, Sequence, Tuple
+from typing import Any, Dict, Iterable, List, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -24,7 +29,7 @@ from vbi_twin.core.errors import ConfigError
 _LOG = logging.getLogger(__name__)
 #: Road coordinate (m) of a parked axle.
 PARK = -1.0e4
-#: Steps a released slot stays free (longer than the two steps of announced kinematics).
+#: Steps a released slot stays free (at least; it is taken again at a block boundary).
 QUARANTINE = 4
 #: Default number of axles per slot (FHWA class 13 has up to 9 axles in the TMG samples).
 MAX_AXLES = 9
@@ -128,11 +133,12 @@ class SlotFleet:
     """
     A stream of vehicles (:class:`~vbi_twin.core.stream.VehicleSchedule`) on the slot layout.
 
-    The truck-node side of a traffic stream: :meth:`plan` admits the vehicles due at a step and
-    gives the kinematics of every slot axle there (announced two steps ahead); :meth:`step`
-    advances the sprung masses of the present vehicles to a step and gives their states in the
-    slot layout.  Vehicles leave from the step after their last axle has passed the corridor,
-    as in :class:`~vbi_twin.core.stream.TrafficStream`.
+    The truck-node side of a traffic stream on the block exchange of ``block_steps`` steps.
+    At every block boundary ``e`` (after the steps up to ``e`` were taken) :meth:`boundary`
+    admits the vehicles due in the next block (each takes a free slot) and lets leave those
+    past the corridor, exactly as :class:`~vbi_twin.core.stream.TrafficStream` with the same
+    ``block_steps``; :meth:`kinematics` gives the slot axles' positions at the steps of the
+    next block, and :meth:`step_block` advances the present vehicles through it.
 
     Parameters
     ----------
@@ -142,8 +148,8 @@ class SlotFleet:
         The slots.
     vehicles : iterable of VehicleConfig
         The stream, in non-decreasing entry time (more can be added with :meth:`extend`).
-    on_admit : callable, optional
-        Called with ``(Occupant, Arrival)`` for every vehicle that takes a slot.
+    block_steps : int
+        Steps per block (1: the fleet may change at every step).
 
     Attributes
     ----------
@@ -153,7 +159,7 @@ class SlotFleet:
     """
 
     def __init__(self, model: Any, table: SlotTable, vehicles: Iterable[VehicleConfig],
-                 on_admit: Optional[Callable[[Occupant, Any], None]] = None) -> None:
+                 block_steps: int = 1) -> None:
         from vbi_twin.core.stepper import BridgeStepper
         from vbi_twin.core.stream import DynamicFleet, VehicleSchedule
         self.dt = model.dt
@@ -162,52 +168,55 @@ class SlotFleet:
         self.fleet = DynamicFleet(cfg.corridor_length, cfg.solver.gravity, model.structure.nm,
                                   model.profile)
         self.schedule = VehicleSchedule(vehicles, self.fleet, self.dt,
-                                        model.structure.span('deck'))
+                                        model.structure.span('deck'), block_steps=block_steps)
         self.road = BridgeStepper(model.structure, model.profile)
-        self.on_admit = on_admit
         self.n = table.n_slots * table.max_axles
         self.no_slot = 0
         self.too_many_axles = 0
         self._version = -1
         self._rows = np.zeros(0, dtype=np.int64)
-        self._since = np.zeros(0, dtype=np.int64)
+
+    @property
+    def block_steps(self) -> int:
+        """Steps per block."""
+        return self.schedule.block_steps
 
     def extend(self, vehicles: Iterable[VehicleConfig]) -> None:
         """Add vehicles at the end of the stream."""
         self.schedule.extend(vehicles)
 
     def _layout(self) -> None:
-        """Slot-layout index (and admission step) of every axle of the present vehicles."""
+        """Slot-layout index of every axle of the present vehicles (fleet order)."""
         if self._version == self.fleet.version:
             return
-        rows, since = [], []
+        rows = []
         fl = self.fleet.fleet
         for i, v in enumerate(self.fleet.vehicles):
-            s = self.table.by_name[v.name]
             n = int(np.count_nonzero(fl.vehicle == i))
-            rows.append(self.table.axle_index(s, n))
-            since.append(np.full(n, self.table.occupant[s].since))
+            rows.append(self.table.axle_index(self.table.by_name[v.name], n))
         self._rows = np.concatenate(rows) if rows else np.zeros(0, dtype=np.int64)
-        self._since = np.concatenate(since) if since else np.zeros(0, dtype=np.int64)
         self._version = self.fleet.version
 
-    def plan(self, j: int) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def boundary(self, e: int) -> List[Tuple[Occupant, Any]]:
         """
-        Admit the vehicles due at step ``j``; return the slot axles' state there.
+        Admit the vehicles due in the block after step ``e``; release those that have left.
+
+        Called once per block boundary (``e % block_steps == 0``) before the kinematics of
+        the next block are planned; nothing happens at other steps.
 
         Returns
         -------
-        x, xdot, loads : ndarray, shape (n_slot_axles,)
-            Positions (m), velocities (m/s) and static axle loads (N) of the slot axles at
-            ``t_j`` (parked axles: :data:`PARK`, 0, 0).
+        list of (Occupant, Arrival)
+            The vehicles that took a slot (from step ``e`` on).
 
         """
-        for a in self.schedule.admit(j):
+        out = []
+        for a in self.schedule.admit(e):
             name = a.vehicle.name
             loads = self.fleet.fleet.static_loads[self.fleet.axles_of(
                 self.fleet.names.index(name))]
             try:
-                slot = self.table.take(name, j, loads)
+                slot = self.table.take(name, e, loads)
             except ConfigError as exc:
                 slot = None
                 self.too_many_axles += 1
@@ -216,62 +225,76 @@ class SlotFleet:
                 if slot is None:
                     self.no_slot += 1
                     _LOG.warning('vehicle %s skipped: all %d slots are taken at step %d',
-                                 name, self.table.n_slots, j)
+                                 name, self.table.n_slots, e)
             if slot is None:
                 self.schedule.withdraw(name)
-            elif self.on_admit is not None:
-                self.on_admit(self.table.occupant[slot], a)
+            else:
+                out.append((self.table.occupant[slot], a))
+        for name in self.schedule.depart(e):
+            self.table.release(name, e)
+        self._layout()
+        return out
+
+    def kinematics(self, k: int) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """
+        Positions (m), velocities (m/s) and static loads (N) of the slot axles at step ``k``.
+
+        For the vehicles present now (parked axles: :data:`PARK`, 0, 0).
+        """
         self._layout()
         x = np.full(self.n, PARK)
         xd = np.zeros(self.n)
         loads = np.zeros(self.n)
-        px, pv = self.fleet.stepper.kinematics(j * self.dt)
+        px, pv = self.fleet.stepper.kinematics(k * self.dt)
         x[self._rows] = px
         xd[self._rows] = pv
         loads[self._rows] = self.fleet.fleet.static_loads
         return x, xd, loads
 
-    def step(self, k: int, bridge: Optional[np.ndarray],
-             engaged: np.ndarray) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def step_block(self, k0: int, rows: int, bridge: Optional[np.ndarray] = None,
+                   engaged: Optional[np.ndarray] = None
+                   ) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
         """
-        Advance the present vehicles from step ``k - 1`` to ``k``.
+        Advance the present vehicles from step ``k0 - 1`` through ``k0 + rows - 1``.
 
         Parameters
         ----------
-        k : int
-            The new step.
-        bridge : ndarray, shape (n_slot_axles, 3) or None
-            The bridge's surface ``(s, ds/dt, d2s/dt2)`` under the slot axles at ``t_k`` (None:
-            nobody is on the corridor).
-        engaged : ndarray of bool, shape (n_slot_axles,)
-            Slot axles whose vehicle the announced kinematics put on the corridor at ``k``;
+        k0, rows : int
+            First step and number of steps of the block.
+        bridge : ndarray, shape (rows, n_slot_axles, 3), optional
+            The bridge's surfaces ``(s, ds/dt, d2s/dt2)`` under the slot axles (None: nobody
+            is on the corridor).
+        engaged : ndarray of bool, shape (n_slot_axles,), optional
+            Slot axles whose vehicle the planned kinematics put on the corridor in the block;
             they take the bridge's surface, every other axle the road alone (the same value
-            off the corridor).
+            off the corridor).  None with ``bridge``: every axle takes the bridge's.
 
         Returns
         -------
-        x, xdot, f : ndarray, shape (n_slot_axles,)
+        x, xdot, f : ndarray, shape (rows, n_slot_axles)
             Positions (m), velocities (m/s) and contact forces (N) in the slot layout (parked
             axles: :data:`PARK`, 0, 0).
 
         """
-        for name in self.schedule.depart(k - 1):
-            self.table.release(name, k - 1)
         self._layout()
         stepper = self.fleet.stepper
-        x1, xd1 = stepper.kinematics(k * self.dt)
-        x0, _ = stepper.kinematics((k - 1) * self.dt)
-        surf = self.road.surface(x1, xd1, x0)
-        if bridge is not None and len(self._rows):
-            use = engaged[self._rows] & (self._since <= k)
-            surf[use, :3] = bridge[self._rows[use]]
-        f = stepper.step(surf)
-        x = np.full(self.n, PARK)
-        xd = np.zeros(self.n)
-        fs = np.zeros(self.n)
-        x[self._rows] = x1
-        xd[self._rows] = xd1
-        fs[self._rows] = f
+        na = len(self._rows)
+        px, pv = np.empty((rows + 1, na)), np.empty((rows + 1, na))
+        for j in range(rows + 1):
+            px[j], pv[j] = stepper.kinematics((k0 - 1 + j) * self.dt)
+        surf = np.empty((rows, na, 4))
+        for j in range(rows):
+            surf[j] = self.road.surface(px[j + 1], pv[j + 1], px[j])
+        if bridge is not None and na:
+            use = (np.ones(na, dtype=bool) if engaged is None else engaged[self._rows])
+            surf[:, use, :3] = bridge[:, self._rows[use], :]
+        f = stepper.step_block(surf)
+        x = np.full((rows, self.n), PARK)
+        xd = np.zeros((rows, self.n))
+        fs = np.zeros((rows, self.n))
+        x[:, self._rows] = px[1:]
+        xd[:, self._rows] = pv[1:]
+        fs[:, self._rows] = f
         return x, xd, fs
 
     def counters(self) -> Dict[str, int]:
@@ -280,6 +303,11 @@ class SlotFleet:
         return {'admitted': sc.admitted, 'departed': sc.departed, 'present': len(sc.present),
                 'late': sc.late, 'invalid': sc.invalid, 'no_slot': self.no_slot,
                 'too_many_axles': self.too_many_axles, 'slots_taken': self.table.n_taken}
+
+
+def _boundary_after(k: int, kb: int) -> int:
+    """Return the first multiple of ``kb`` at or after step ``k``."""
+    return -(-k // kb) * kb
 
 
 @dataclass(frozen=True)
@@ -293,14 +321,16 @@ class SlotPlan:
 
 
 def plan_slots(vehicles: Iterable[VehicleConfig], corridor_length: float, dt: float,
-               free_vibration: float, gravity: float = 9.81, spare: int = 1) -> SlotPlan:
+               free_vibration: float, gravity: float = 9.81, spare: int = 1,
+               block_steps: int = 1) -> SlotPlan:
     """
-    Slots and duration for a known stream (a feed file).
+    Slots and duration for a known stream (a feed file) on blocks of ``block_steps`` steps.
 
-    Each vehicle holds its slot from two steps before its admission step (kinematics are
-    announced two steps ahead) to :data:`QUARANTINE` steps after it left the corridor; the plan
-    has the largest number held at once plus ``spare``, and lasts until the last vehicle has
-    left and the structures have had ``free_vibration`` seconds (plus 0.5 s).
+    Each vehicle holds its slot from the block boundary at or before its admission step to
+    :data:`QUARANTINE` steps after the boundary at or after its departure (it is taken again
+    at the next boundary from there); the plan has the largest number held at once plus
+    ``spare``, and lasts until the last vehicle has left and the structures have had
+    ``free_vibration`` seconds (plus 0.5 s).
 
     Raises
     ------
@@ -316,8 +346,10 @@ def plan_slots(vehicles: Iterable[VehicleConfig], corridor_length: float, dt: fl
         x0, d, s, te = fl.kin.T
         far = np.where(d > 0, corridor_length, 0.0)
         t_leave = float(np.max(te + np.maximum(d * (far - x0), 0.0) / s))
-        k_in = max(0, int(np.floor(v.entry_time / dt)) - 1) - 2
-        k_out = int(np.ceil(t_leave / dt)) + 1 + QUARANTINE
+        kb = int(block_steps)
+        k_in = max(0, int(np.floor(v.entry_time / dt)) - 1) // kb * kb
+        k_out = _boundary_after(_boundary_after(int(np.ceil(t_leave / dt)) + 1, kb)
+                                + QUARANTINE, kb)
         events += [(k_in, 1), (k_out, -1)]
         max_axles = max(max_axles, fl.n_axles)
         last = max(last, k_out)
