@@ -3,7 +3,9 @@ The live twin runs traffic: feed files through ``vbi-twin launch --traffic`` and
 
 Every node is a real process (LOCALHOST discovery, the session's ROS domain).  The per-crossing
 1+IM of the launched twin must equal the in-process traffic stream of the same vehicles (the
-same staggered scheme), and bad records are skipped and counted.
+same scheme: blocks of one step, the staggered scheme), and bad records are skipped and
+counted.  What the truck's protocol machine does with the slots is tested in memory
+(tests/test_protocol_truck.py).
 """
 
 import csv
@@ -47,7 +49,10 @@ def test_feed_file_crossings_equal_the_in_process_stream(ros_domain_id, tmp_path
     # two bad lines: a missing load, and a time before the previous record
     feed = small_feed(tmp_path / 'feed.csv', 4, ['30.0,1,90.0,9,,5.0', '1.0,1,90.0,5,40;60,4.5'])
     out_csv = tmp_path / 'crossings.csv'
-    rc, res, err = launch(['--traffic', str(feed), '--crossings', str(out_csv)], ros_domain_id)
+    # K = 1 (the staggered scheme) on the block exchange
+    rc, res, err = launch(['--traffic', str(feed), '--crossings', str(out_csv), '--set',
+                           'solver.coupling=block', '--set', 'solver.block_steps=1'],
+                          ros_domain_id)
     assert rc == 0, err[-3000:]
     tw = res['twin']
     ref = list(TrafficStream(load_config(CASE),

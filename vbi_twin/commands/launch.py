@@ -79,8 +79,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument('--coupling', choices=('block', 'staggered'),
                    help='coupling the nodes run, overriding the configuration\'s '
                         'solver.coupling (a --set solver.coupling=... wins): block = one '
-                        'bridge <-> truck exchange per solver.block_steps steps (default; '
-                        "'staggered' for a traffic feed), staggered = one per step")
+                        'bridge <-> truck exchange per solver.block_steps steps (default), '
+                        'staggered = one per step (blocks of 1 step)')
     p.add_argument('--trucks', type=int, default=1, metavar='N',
                    help='number of truck nodes; the vehicles are split among them (default 1)')
     p.add_argument('--json', action='store_true', help='print one JSON object')
@@ -160,8 +160,8 @@ def resolve_config(args: argparse.Namespace) -> VbiConfig:
 
     The configuration goes through its ROS-parameter form (as the nodes see it), and the
     structural model is built once so that bad values fail here, before any node starts.
-    ``solver.coupling`` becomes ``--coupling`` (default ``'block'``, ``'staggered'`` for a
-    traffic feed) unless a ``--set solver.coupling=...`` gives it.
+    ``solver.coupling`` becomes ``--coupling`` (default ``'block'``) unless a
+    ``--set solver.coupling=...`` gives it.
 
     Raises
     ------
@@ -173,8 +173,7 @@ def resolve_config(args: argparse.Namespace) -> VbiConfig:
     explicit = any(o.split('=', 1)[0].strip() == 'solver.coupling'
                    for o in (getattr(args, 'overrides', None) or []))
     if not explicit and cfg.solver.coupling != 'iterated':
-        traffic = getattr(args, 'traffic', None) or getattr(args, 'traffic_topic', None)
-        chosen = getattr(args, 'coupling', None) or ('staggered' if traffic else 'block')
+        chosen = getattr(args, 'coupling', None) or 'block'
         cfg = with_overrides(cfg, {'solver.coupling': chosen})
     cfg = from_params(to_params(cfg))
     if cfg.solver.coupling == 'iterated':
@@ -199,16 +198,13 @@ def traffic_config(cfg: VbiConfig, args: argparse.Namespace) -> VbiConfig:
     Raises
     ------
     ConfigError
-        For a missing feed, a live source without ``--duration``, bad slot counts, more
-        than one truck node or the block coupling.
+        For a missing feed, a live source without ``--duration``, bad slot counts or more
+        than one truck node.
 
     """
     feed, topic = getattr(args, 'traffic', None), getattr(args, 'traffic_topic', None)
     if not feed and not topic:
         return cfg
-    if cfg.solver.coupling == 'block':
-        raise ConfigError('solver.coupling', cfg.solver.coupling,
-                          "'staggered' with a traffic feed")
     if args.trucks != 1:
         raise ConfigError('--trucks', args.trucks, '1 with a traffic feed (one node reads it)')
     from vbi_twin.core.slots import plan_slots, slot_vehicles
@@ -221,7 +217,9 @@ def traffic_config(cfg: VbiConfig, args: argparse.Namespace) -> VbiConfig:
         vehicles = vehicles_from_records(read_feed(feed, args.traffic_format),
                                          gravity=cfg.solver.gravity)
         plan = plan_slots(vehicles, cfg.corridor_length, cfg.solver.dt,
-                          cfg.solver.free_vibration, cfg.solver.gravity)
+                          cfg.solver.free_vibration, cfg.solver.gravity,
+                          block_steps=(cfg.solver.block_steps
+                                       if cfg.solver.coupling == 'block' else 1))
         n_slots = n_slots or plan.n_slots
         max_axles = max_axles or plan.max_axles
         duration = duration or plan.duration

@@ -209,7 +209,8 @@ def decode_axles(msg: Float64MultiArray, index: AxleIndex, n_steps: Optional[int
     Rejected
         ``malformed`` (layout, header, rows past ``n_steps``), ``unknown_truck``,
         ``non_finite`` (NaN or inf in a position, velocity or state force) or
-        ``negative_load`` (a static axle load <= 0 at registration, step 0).
+        ``negative_load`` (a static axle load < 0 at registration, step 0; 0 is a parked
+        traffic slot).
 
     """
     top, axles, rows = _rows(msg, AXLE_FIELDS, 2)
@@ -227,7 +228,7 @@ def decode_axles(msg: Float64MultiArray, index: AxleIndex, n_steps: Optional[int
     x, xdot, f = rows[:, :, 0], rows[:, :, 1], rows[:, :, 2]
     if not math.isfinite(float(rows[:, :, :2].sum() + f[:ks].sum())):
         raise Rejected(NON_FINITE, 'NaN or inf in an axle block')
-    if k0 == 0 and ks and np.any(f[0] <= 0.0):
+    if k0 == 0 and ks and np.any(f[0] < 0.0):
         raise Rejected(NEGATIVE_LOAD, f'static axle loads {f[0].tolist()} N at registration '
-                                      '(must be > 0)')
+                                      '(must be >= 0)')
     return AxleBlock(k0, ks, group, x, xdot, f)

@@ -4,25 +4,24 @@ Traffic of a truck node: vehicles from a feed file or a live topic, on the slot 
 The shell around :class:`vbi_twin.core.slots.SlotFleet`: it reads the feed
 (:func:`vbi_twin.io.traffic.read_feed`) or subscribes to a topic of records (one CSV line per
 ``std_msgs/String`` message, :class:`vbi_twin.io.traffic.LiveCsvRecords`), turns the records
-into sprung-mass vehicles (:func:`vbi_twin.core.traffic.record_to_vehicle`), and announces each
-vehicle that takes a slot on ``/vbi/traffic/vehicles`` (JSON: ``step``, ``slot``, ``vehicle``,
-``class``, ``line``, ``loads_N``, ``t_on``, ``t_off``) for the monitor.  Bad records are skipped
-with their line number in the log and counted; the counters go to ``/diagnostics``.
+into sprung-mass vehicles (:func:`vbi_twin.core.traffic.record_to_vehicle`) and puts them into
+the :class:`~vbi_twin.core.slots.SlotFleet` the truck's protocol machine steps (blocks of
+``K`` steps: the vehicles take and leave their slots at block boundaries).  Bad records are
+skipped with their line number in the log and counted; the counters go to ``/diagnostics``.
 """
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 import re
-from typing import Any, Dict, Iterator, List, Optional
+from typing import Any, Callable, Dict, Iterator, List, Optional
 
 import numpy as np
 from std_msgs.msg import String
 
 from vbi_twin.core.config import VehicleConfig
 from vbi_twin.core.errors import ConfigError
-from vbi_twin.core.slots import Occupant, SlotFleet, SlotTable
+from vbi_twin.core.slots import SlotFleet, SlotTable
 from vbi_twin.core.traffic import record_to_vehicle, vehicles_from_records
 from vbi_twin.io.traffic import FeedStats, LiveCsvRecords, read_feed
 from vbi_twin.nodes import messages as m
@@ -55,16 +54,22 @@ class TrafficSource:
     Parameters
     ----------
     node : TruckNode
-        The node (publishers, subscriptions, its logger and current step ``node.k``).
+        The node (its subscriptions and logger).
     model : Model
         The twin's model; its vehicles are the slots.
     settings : dict
         The node's ``traffic_*`` settings.
+    block_steps : int
+        Steps per exchange (the vehicles enter and leave at block boundaries).
+    earliest_step : callable
+        Returns the first step at which a vehicle added now can still enter.
 
     """
 
-    def __init__(self, node: Any, model: Any, settings: Dict[str, Any]) -> None:
+    def __init__(self, node: Any, model: Any, settings: Dict[str, Any], block_steps: int,
+                 earliest_step: Callable[[], int]) -> None:
         self.node = node
+        self.earliest_step = earliest_step
         self.dt = model.dt
         self.gravity = model.config.solver.gravity
         self.start_gap = float(settings['traffic_start_gap'])
@@ -80,8 +85,7 @@ class TrafficSource:
             records = read_feed(path, settings['traffic_format'], self.stats)
             vehicles = vehicles_from_records(records, start_gap=self.start_gap,
                                              gravity=self.gravity, on_error=self._unusable)
-        self.fleet = SlotFleet(model, self.table, vehicles, on_admit=self._admitted)
-        self.pub = node.create_publisher(String, m.TRAFFIC_VEHICLES, m.STEP_QOS)
+        self.fleet = SlotFleet(model, self.table, vehicles, block_steps=block_steps)
         self.live: Optional[LiveCsvRecords] = None
         self.live_retimed = 0
         topic = settings['traffic_topic']
@@ -92,13 +96,6 @@ class TrafficSource:
 
     def _unusable(self, rec: Any, exc: Exception) -> None:
         self.unusable += 1
-
-    def _admitted(self, occ: Occupant, arrival: Any) -> None:
-        v = arrival.vehicle
-        msg = {'step': occ.since, 'slot': occ.slot, 'vehicle': occ.name,
-               'loads_N': list(occ.loads), 't_on': arrival.t_on, 't_off': arrival.t_off,
-               'speed': v.speed, 'direction': v.direction}
-        m.publish(self.pub, String(data=json.dumps(msg)), self.node.get_logger())
 
     def _on_record(self, msg: String) -> None:
         """Take one live record; whatever it holds, a bad one is counted and logged."""
@@ -115,7 +112,7 @@ class TrafficSource:
         try:
             v = record_to_vehicle(rec, start_gap=self.start_gap, gravity=self.gravity)
             # a vehicle cannot enter before the steps already announced: it enters at once
-            earliest = (max(self.node.k, 0) + 6) * self.dt
+            earliest = self.earliest_step() * self.dt
             if v.entry_time < earliest:
                 v = VehicleConfig(preset=v.preset, speed=v.speed, entry_time=earliest,
                                   direction=v.direction, start_gap=v.start_gap, axles=v.axles,

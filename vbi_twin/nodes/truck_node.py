@@ -1,56 +1,45 @@
 """
 Truck node: simulates the sprung masses of one or more vehicles of the configuration.
 
-It registers with the bridge (``/vbi/axles`` at t = 0 with the static axle loads, and the
-kinematics of steps 1 and 2 on ``/vbi/axles/next``), then answers every ``/vbi/surface``
-message for step k with the axle state and contact forces at t_k on ``/vbi/axles`` and the
-kinematics of step k + 2 on ``/vbi/axles/next`` (see :mod:`vbi_twin.nodes.bridge_node`).
-Steps at which none of its vehicles is on (or near) the corridor
-(:func:`vbi_twin.core.engagement.engaged_vehicles`) need no surface from the bridge: the node
-computes the road under its wheels itself and goes on without waiting (it runs ahead).
-The body states of each vehicle go to ``/vbi/trucks/<name>/state`` every ``state_period``.
+The node wires ROS to :class:`vbi_twin.protocol.truck_side.TruckSide`, the truck's side of the
+block exchange (one round trip per block of ``K`` steps: ``solver.block_steps`` with
+``solver.coupling: block``, 1 with ``staggered``): it registers once the bridge reads
+``/vbi/axles/block``, answers every ``/vbi/surface/block`` with the block's axle states and
+the next block's kinematics on ``/vbi/axles/block``, and runs ahead over the blocks in which
+none of its vehicles is near the corridor.  ``/vbi/axles`` and ``/vbi/axles/next`` carry the
+same rows step by step, published only while a recorder reads them.  The body states of each
+vehicle go to ``/vbi/trucks/<name>/state`` every ``state_period``.
 
-With ``solver.coupling: block`` the same happens once per block of ``solver.block_steps``
-steps on ``/vbi/surface/block`` and ``/vbi/axles/block`` (the states of the block and the
-kinematics of the next one in one message); ``/vbi/axles`` and ``/vbi/axles/next`` are then
-published only while a recorder reads them.
+The node's sign of life for the bridge is ``/vbi/trucks/status`` (2 Hz wall, and while a
+lagging reader holds it back); it learns the end of the run and its drops from
+``/vbi/bridge/status``.  ``/diagnostics`` carries the same values, for people and tools.
 
-Several truck nodes can run at once, each with its own ``vehicle_subset``.
-
-With ``traffic_file`` or ``traffic_topic`` set, the node simulates a traffic stream instead:
-the configuration's vehicles are then slots (``slot00``, ...; ``vbi-twin launch --traffic``
-writes them) that the vehicles of the feed take while they are in the model
-(:mod:`vbi_twin.nodes.traffic_source`, :mod:`vbi_twin.core.slots`).
+Several truck nodes can run at once, each with its own ``vehicle_subset``.  With
+``traffic_file`` or ``traffic_topic`` set, the node runs a traffic stream on the slots of the
+configuration instead (:mod:`vbi_twin.nodes.traffic_source`, :mod:`vbi_twin.core.slots`).
 """
 
 from __future__ import annotations
 
+import json
 import sys
 import time
-from typing import Dict, List, Optional
+from typing import List, Optional
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 import numpy as np
 import rclpy
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import Float64MultiArray, String
 
-from vbi_twin.core.engagement import corridor_extent, engaged_vehicles
 from vbi_twin.core.errors import ConfigError
 from vbi_twin.core.model import build_model
-from vbi_twin.core.stepper import BridgeStepper, FleetStepper
-from vbi_twin.core.vehicles import Fleet
 from vbi_twin.nodes import exchange_block as eb
 from vbi_twin.nodes import messages as m
 from vbi_twin.nodes.messages import RCLError
 from vbi_twin.nodes.params import choice, flag, integer, names, number, Setting, text
 from vbi_twin.nodes.runtime import run, TwinNode
-
-HARDWARE_ID = m.TRUCK_ID
-#: Steps by which the kinematics are announced ahead of the state.
-LOOKAHEAD = 2
-#: Steps run ahead (off the corridor) per callback before the node lets its executor in.
-RUN_AHEAD_BATCH = 100
+from vbi_twin.protocol.truck_side import Outbox, TruckSide
 
 
 class TruckNode(TwinNode):
@@ -61,8 +50,8 @@ class TruckNode(TwinNode):
                 'vehicles of vehicles.names)', names),
         Setting('state_period', 0.01, 'sim s between /vbi/trucks/<name>/state messages '
                 '(0: every step, negative: none)', number()),
-        Setting('wait_for_subscribers', 1, 'number of /vbi/axles subscribers (the bridge) to '
-                'wait for before registering',
+        Setting('wait_for_subscribers', 1, 'readers to wait for before registering: the '
+                'bridge (on /vbi/axles/block) and, past 1, viewers of /vbi/axles',
                 integer(0, 1000)),
         Setting('wait_for_monitor', 0, 'number of monitors to wait for on the traffic topics '
                 '(/vbi/traffic/vehicles and /vbi/traffic/loads) before registering',
@@ -85,406 +74,174 @@ class TruckNode(TwinNode):
     def __init__(self) -> None:
         super().__init__('vbi_truck')
         s = self.settings
-        coupling = self.cfg.solver.coupling
-        if coupling == 'iterated':
-            raise ConfigError('solver.coupling', coupling, "'staggered' or 'block' for the nodes "
-                              '(run the iterated scheme in-process)')
-        if coupling == 'block' and (s['traffic_file'] or s['traffic_topic']):
-            raise ConfigError('solver.coupling', coupling, "'staggered' with a traffic stream")
-        #: block coupling: one exchange per K steps (see exchange_block)
-        self.blocks = coupling == 'block'
-        self.K = self.cfg.solver.block_steps if self.blocks else 1
+        sv = self.cfg.solver
+        if sv.coupling == 'iterated':
+            raise ConfigError('solver.coupling', sv.coupling, "'staggered' or 'block' for the "
+                              'nodes (run the iterated scheme in-process)')
+        K = sv.block_steps if sv.coupling == 'block' else 1
         model = build_model(self.cfg)
         self.warm_up(model)
-        self.dt = model.dt
+        self.dt = dt = model.dt
         fleet = model.fleet
         subset = list(fleet.names) if s['vehicle_subset'] == ['*'] else s['vehicle_subset']
-        unknown = [v for v in subset if v not in fleet.names]
-        if unknown or len(set(subset)) != len(subset):
-            raise ConfigError('vehicle_subset', subset, 'distinct names among vehicles.names: '
-                              + ', '.join(fleet.names))
-        chosen = [fleet.names.index(v) for v in subset]
-        mask = np.isin(fleet.vehicle, chosen)
-        self.sub = Fleet(fleet.veh[mask], fleet.kin[mask], fleet.vehicle[mask], fleet.names)
-        self.stepper = FleetStepper(self.sub, model.structure.nm, model.profile)
-        # the road alone: the bridge's surface kernel with the structures at rest
-        self.road = BridgeStepper(model.structure, model.profile)
-        self.n_steps = model.n_steps
-        self.extent = corridor_extent(model.structure)
-        self.patch = float(model.profile.prof[4])
-        self.local_vehicle = np.unique(self.sub.vehicle, return_inverse=True)[1]
-        self.n_local = len(chosen)
-        self.steps_ahead = 0
         self.traffic = None
         if s['traffic_file'] or s['traffic_topic']:
             from vbi_twin.nodes.traffic_source import TrafficSource
-            self.traffic = TrafficSource(self, model, s)
-            self._state_every = 0       # slots, not vehicles: no per-vehicle state topics
-        self.t_registered = 0.0
-        self._x_prev = np.zeros(0)      # positions at the last step taken (set at registration)
-        all_ids = m.axle_ids(fleet)
-        self.axle_idx = np.flatnonzero(mask)     # fleet index of our axles
-        self.ids = [all_ids[j] for j in self.axle_idx]
-        self.vehicles = [fleet.names[v] for v in sorted(chosen)]
-        self.rows = {fleet.names[v]: np.flatnonzero(self.sub.vehicle == v) for v in chosen}
+            self.traffic = TrafficSource(self, model, s, K,
+                                         lambda: self.side.earliest_entry_step())
+        every = (max(1, int(round(s['state_period'] / dt))) if s['state_period'] >= 0 else 0)
+        self.side = TruckSide(model, subset, K, pace_rate=s['pace_rate'],
+                              slots=self.traffic.fleet if self.traffic else None,
+                              state_every=0 if self.traffic else every)
+        side = self.side
+        ids = m.axle_ids(fleet)
+        self.ids = [ids[j] for j in side.axle_idx]
+        self.lay = m.JointStateLayout(self.ids)
+        own = fleet.vehicle[side.axle_idx]
+        self.rows = {v: np.flatnonzero(own == fleet.names.index(v)) for v in side.vehicles}
         self._state_layout = {v: m.JointStateLayout([self.ids[r] for r in rows])
                               for v, rows in self.rows.items()}
-        self.block_plan = (1, np.zeros((0, len(self.ids))), np.zeros((0, len(self.ids))))
-        self.k = -1
-        self.registered = False
-        self.dropped = False
-        self.rejected = {r: 0 for r in m.REJECT_REASONS}
-        self._index: Dict[tuple, np.ndarray] = {}
-        self._surf = np.zeros((len(self.ids), 4))
-        self.plans: Dict[int, tuple] = {}
-        if not hasattr(self, '_state_every'):
-            self._state_every = (max(1, int(round(s['state_period'] / self.dt)))
-                                 if s['state_period'] >= 0 else 0)
-        self.t_created = time.monotonic()
+        self._t_status = 0.0
 
-        self.lay = m.JointStateLayout(self.ids)
-        self.reader = m.JointStateReader()
+        self.pub_block = self.create_publisher(Float64MultiArray, m.AXLES_BLOCK, m.STEP_QOS)
         self.pub_axles = self.create_publisher(JointState, m.AXLES, m.STEP_QOS)
         self.pub_next = self.create_publisher(JointState, m.AXLES_NEXT, m.STEP_QOS)
-        # a traffic stream's loads for the monitor, sent when they change (see _announce)
-        self.pub_loads = (self.create_publisher(JointState, m.TRAFFIC_LOADS, m.STEP_QOS)
-                          if self.traffic is not None else None)
-        self._loads_sent: Optional[np.ndarray] = None
-        self._loads_k = 0
+        self.pub_loads = self.pub_vehicles = None
+        if self.traffic is not None:
+            self.pub_loads = self.create_publisher(JointState, m.TRAFFIC_LOADS, m.STEP_QOS)
+            self.pub_vehicles = self.create_publisher(String, m.TRAFFIC_VEHICLES, m.STEP_QOS)
         self.pub_state = {v: self.create_publisher(JointState, m.truck_state_topic(v),
-                                                   m.SLOW_QOS) for v in self.vehicles}
+                                                   m.SLOW_QOS)
+                          for v in ([] if self.traffic else side.vehicles)}
+        self.pub_status = self.create_publisher(DiagnosticStatus, m.TRUCK_STATUS,
+                                                m.LIVENESS_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, m.DIAGNOSTICS, m.DIAG_QOS)
-        if self.blocks:
-            self.pub_block = self.create_publisher(Float64MultiArray, m.AXLES_BLOCK,
-                                                   m.STEP_QOS)
-            self.sub_surface = self.create_subscription(
-                Float64MultiArray, m.SURFACE_BLOCK, self._on_surface_block, m.EXCHANGE_QOS)
-        else:
-            self.sub_surface = self.create_subscription(
-                JointState, m.SURFACE, self._on_surface, m.EXCHANGE_QOS, raw=True)
-        self.create_subscription(DiagnosticArray, m.DIAGNOSTICS, self._on_diagnostics,
-                                 m.DIAG_QOS)
+        self.sub_surface = self.create_subscription(Float64MultiArray, m.SURFACE_BLOCK,
+                                                    self._on_surface, m.EXCHANGE_QOS)
+        self.create_subscription(DiagnosticStatus, m.BRIDGE_STATUS, self._on_bridge_status,
+                                 m.LATCHED_QOS)
         self.create_timer(0.05, self._poll)
-        # also the bridge's sign of life for a truck that has nothing to send (truck_timeout)
-        self.create_timer(0.5, self._publish_diagnostics)
-        self._t_diag = 0.0
-        self._wait_text = ''
+        self.create_timer(0.5, self._publish_status)
         self._ahead_timer = self.create_timer(0.001, self._run_ahead)
         self._ahead_timer.cancel()
-        self.get_logger().info(f'simulating {", ".join(self.vehicles)} '
-                               f'({len(self.ids)} axles)')
+        self.get_logger().info(f'simulating {", ".join(side.vehicles)} ({len(self.ids)} axles, '
+                               f'{K} steps per exchange)')
 
+    # --- wiring --------------------------------------------------------------------------------
     def _poll(self) -> None:
-        """Register once the bridge (and the monitor) are matched."""
-        if self.registered:
+        """Register once the bridge (and the monitor, the recorders) are matched."""
+        if self.side.registered:
             return
-        rec = self.settings['wait_for_recorders']
-        need = self.settings['wait_for_subscribers']
-        # a traffic stream's announcements are read by the monitor (when one is expected)
-        monitor = self.settings['wait_for_monitor'] if self.traffic is not None else 0
-        # the bridge reads /vbi/axles/block with the block coupling, the per-step topics else
-        bridge = 1 if self.blocks else 0
-        if (self.pub_axles.get_subscription_count() < need + rec - bridge
-                or self.pub_next.get_subscription_count() < 1 + rec - bridge
-                or (bridge and self.pub_block.get_subscription_count() < 1)
-                or (monitor and (self.traffic.pub.get_subscription_count() < monitor
-                                 or self.pub_loads.get_subscription_count() < monitor + rec))
-                or self.sub_surface.get_publisher_count() < 1):
+        s = self.settings
+        need, rec = s['wait_for_subscribers'], s['wait_for_recorders']
+        monitor = s['wait_for_monitor'] if self.traffic is not None else 0
+        bridge = min(need, 1)
+        if (self.pub_block.get_subscription_count() < bridge
+                or self.sub_surface.get_publisher_count() < bridge
+                or self.pub_axles.get_subscription_count() < need - bridge + rec
+                or self.pub_next.get_subscription_count() < rec
+                or (monitor and (self.pub_vehicles.get_subscription_count() < monitor
+                                 or self.pub_loads.get_subscription_count() < monitor + rec))):
             return
-        self.registered = True
-        self.t_registered = time.monotonic()
-        self.k = 0
-        x, xd = self._kinematics(0)
-        self._x_prev = x
-        if self.blocks:
-            self._send_block(0, x[None], xd[None], self.sub.static_loads[None])
-        else:
-            m.publish(self.pub_axles, self.lay.encode(0, self.dt, x, xd, self.sub.static_loads),
-                      self.get_logger())
-            for j in range(1, LOOKAHEAD + 1):
-                self._announce(j)
-        self._publish_states(0)
-        self.get_logger().info('registered with the bridge')
-        self._run_ahead()
+        self._dispatch(self.side.register(time.monotonic()))
 
-    def _engaged(self, k: int) -> bool:
-        """Whether any of our vehicles interacts with the structures at step ``k``."""
-        x, xd = self.plans[k]
-        eng = engaged_vehicles(x, xd, self.local_vehicle, self.n_local, self.extent,
-                               self.patch, self.dt)
-        self._engaged_axles = eng[self.local_vehicle]
-        return bool(eng.any())
-
-    def _engaged_block(self) -> bool:
-        """Whether any of our vehicles interacts with the structures in the next block."""
-        _, x, xd = self.block_plan
-        veh = np.tile(self.local_vehicle, x.shape[0])
-        return bool(engaged_vehicles(x.ravel(), xd.ravel(), veh, self.n_local, self.extent,
-                                     self.patch, self.dt).any())
-
-    def _run_ahead(self) -> None:
-        """Take the steps that need no surface from the bridge (off the corridor), in batches."""
-        self._ahead_timer.cancel()
-        if not self.registered or self.dropped:
-            return
-        for _ in range(max(1, RUN_AHEAD_BATCH // self.K)):
-            k = self.k + 1
-            if self.blocks:
-                e = min(self.k + self.K, self.n_steps)
-                if k > self.n_steps or self._engaged_block():
-                    return
-                if not self._may_run(e):
-                    break
-                self.steps_ahead += e - self.k
-                self._take_block(None)
-                continue
-            if k > self.n_steps or self._engaged(k):
-                return
-            if not self._may_run(k):
-                break                   # paced: try again on the next tick
-            self.steps_ahead += 1
-            self._take_step(k, False)
-        self._ahead_timer.reset()
-
-    def _may_run(self, k: int) -> bool:
-        """Whether step ``k`` may be taken now (``pace_rate``: not ahead of the wall clock)."""
-        rate = self.settings['pace_rate']
-        return rate <= 0.0 or k * self.dt <= (time.monotonic() - self.t_registered) * rate
-
-    def _kinematics(self, k: int) -> tuple:
-        """Axle positions and velocities at step ``k`` (a traffic stream admits its arrivals)."""
-        if self.traffic is not None:
-            x, xd, self._plan_loads = self.traffic.fleet.plan(k)
-            return x, xd
-        return self.stepper.kinematics(k * self.dt)
-
-    def _announce(self, k: int) -> None:
-        x, xd = self.plans[k] = self._kinematics(k)
-        # a traffic stream also announces the static loads of the vehicles in the slots
-        loads = self._plan_loads if self.traffic is not None else None
-        msg = self.lay.encode(k, self.dt, x, xd, loads)
-        m.publish(self.pub_next, msg, self.get_logger())
-        if loads is not None and (self._loads_sent is None or k >= self.n_steps
-                                  or k - self._loads_k >= m.LOADS_EVERY
-                                  or not np.array_equal(loads, self._loads_sent)):
-            m.publish(self.pub_loads, msg, self.get_logger())
-            self._loads_sent = np.array(loads, copy=True)
-            self._loads_k = k
-
-    def _reject(self, err: m.Rejected, topic: str) -> None:
-        self.rejected[err.reason] += 1
-        n = sum(self.rejected.values())
-        if n <= 20 or n % 1000 == 0:
-            self.get_logger().warning(f'rejected a message on {topic}: {err} ({n} so far)')
-
-    def _on_surface(self, raw: bytes) -> None:
-        if not self.registered or self.dropped:
-            return
-        try:
-            msg = self.reader.decode(raw)
-            m.check_joint_state(msg, ('position', 'velocity', 'effort'))
-            k = m.stamp_step(msg, self.dt)
-            if 0 < k <= self.k:
-                return      # a step we took without the bridge (off the corridor)
-            if k != self.k + 1:
-                raise m.Rejected(m.OUT_OF_ORDER, f'surface for step {k}, expected {self.k + 1}')
-        except m.Rejected as err:
-            self._reject(err, m.SURFACE)
-            return
-        idx = self._index.get(msg.name)
-        if idx is None:
-            where = {name: i for i, name in enumerate(msg.name)}
-            if not all(a in where for a in self.ids):
-                self.dropped = True
-                self.get_logger().error(f'the bridge no longer simulates our axles at step {k} '
-                                        '(dropped): stopping')
-                self._publish_diagnostics()
-                return
-            idx = np.array([where[a] for a in self.ids], dtype=np.int64)
-            self._index.clear()
-            self._index[msg.name] = idx
-        surf = self._surf
-        surf[:, 0] = msg.position[idx]
-        surf[:, 1] = msg.velocity[idx]
-        surf[:, 2] = msg.effort[idx]
-        self._take_step(k, True)
-        self._run_ahead()
-
-    def _on_surface_block(self, msg: Float64MultiArray) -> None:
-        """Take the block the bridge sent the surfaces of (block coupling); answer."""
-        if not self.registered or self.dropped:
-            return
+    def _on_surface(self, msg: Float64MultiArray) -> None:
         try:
             blk = eb.decode_surface(msg)
-            k0 = blk.k0
-            if 0 < k0 <= self.k:
-                return      # a block we took without the bridge (off the corridor)
-            e = min(self.k + self.K, self.n_steps)
-            if k0 != self.k + 1 or blk.surf.shape[0] != e - self.k:
-                raise m.Rejected(m.OUT_OF_ORDER, f'surface for steps {k0} .. '
-                                                 f'{k0 + blk.surf.shape[0] - 1}, expected '
-                                                 f'{self.k + 1} .. {e}')
         except m.Rejected as err:
-            self._reject(err, m.SURFACE_BLOCK)
+            self._dispatch(self.side.reject(err.reason, err.detail))
             return
-        key = blk.axles.tobytes()
-        idx = self._index.get(key)
-        if idx is None:
-            where = {int(a): i for i, a in enumerate(blk.axles)}
-            if not all(int(a) in where for a in self.axle_idx):
-                self.dropped = True
-                self.get_logger().error(f'the bridge no longer simulates our axles at step '
-                                        f'{k0} (dropped): stopping')
-                self._publish_diagnostics()
-                return
-            idx = np.array([where[int(a)] for a in self.axle_idx], dtype=np.int64)
-            self._index.clear()
-            self._index[key] = idx
-        self._take_block(blk.surf[:, idx, :])
-        self._run_ahead()
+        self._dispatch(self.side.on_surface(blk, time.monotonic()))
 
-    def _take_block(self, surf: Optional[np.ndarray]) -> None:
-        """
-        Step the sprung masses through the next block; send its states and the next kinematics.
+    def _run_ahead(self) -> None:
+        self._ahead_timer.cancel()
+        self._dispatch(self.side.run_ahead(time.monotonic()))
 
-        ``surf`` (K, n, 3): the bridge's surfaces; None: the road alone (no vehicle of ours on
-        the corridor in the block).
-        """
-        k0, xs, xds = self.block_plan
-        rows = xs.shape[0]
-        e = k0 + rows - 1
-        s4 = np.zeros((rows, len(self.ids), 4))
-        if surf is None:
-            for j in range(rows):
-                s4[j] = self.road.surface(xs[j], xds[j], xs[j - 1] if j else self._x_prev)
-        else:
-            s4[:, :, :3] = surf
-        self._x_prev = xs[-1]
-        # in one kernel call per segment that ends at a step of a /vbi/trucks/<name>/state
-        every = self._state_every
-        cuts = [k - k0 + 1 for k in range(k0, e + 1) if every and k % every == 0]
-        parts, j0 = [], 0
-        for j1 in cuts + ([rows] if not cuts or cuts[-1] < rows else []):
-            parts.append(self.stepper.step_block(s4[j0:j1]))
-            j0 = j1
-            self._publish_states(k0 + j1 - 1)
-        fs = np.concatenate(parts)
-        self.k = e
-        self._send_block(k0, xs, xds, fs)
+    def _on_bridge_status(self, msg: DiagnosticStatus) -> None:
+        self._dispatch(self.side.on_bridge_status(m.status_values(msg)))
 
-    def _send_block(self, k0: int, xs: np.ndarray, xds: np.ndarray, fs: np.ndarray) -> None:
-        """Send states ``k0 ..`` and the kinematics of the next block (block coupling)."""
-        ks = xs.shape[0]
-        e = k0 + ks - 1
-        nxt = min(e + self.K, self.n_steps) - e
-        n = len(self.ids)
-        px, pv = np.empty((nxt, n)), np.empty((nxt, n))
-        for j in range(nxt):
-            px[j], pv[j] = self._kinematics(e + 1 + j)
-        self.block_plan = (e + 1, px, pv)
-        if nxt:
-            xs, xds = np.concatenate((xs, px)), np.concatenate((xds, pv))
-            fs = np.concatenate((fs, np.full((nxt, n), np.nan)))
-        m.publish(self.pub_block, eb.encode_axles(k0, self.axle_idx, xs, xds, fs, ks),
-                  self.get_logger())
-        # the per-step topics, for recorders
-        if self.pub_axles.get_subscription_count():
-            for j in range(ks):
-                m.publish(self.pub_axles, self.lay.encode(k0 + j, self.dt, xs[j], xds[j],
-                                                          fs[j]), self.get_logger())
-        if self.pub_next.get_subscription_count():
-            for j in range(ks, xs.shape[0]):
-                m.publish(self.pub_next, self.lay.encode(k0 + j, self.dt, xs[j], xds[j]),
-                          self.get_logger())
+    def _dispatch(self, out: Outbox) -> None:
+        """Publish what the protocol machine returned."""
+        log = self.get_logger()
+        for level, line in out.notes:
+            getattr(log, level)(line)
+        for a in out.admissions:
+            m.publish(self.pub_vehicles, String(data=json.dumps(a.__dict__)), log)
+        axles = self.side.axle_idx
+        for b in out.blocks:
+            m.publish(self.pub_block, eb.encode_axles(b.k0, axles, b.x, b.xdot, b.f,
+                                                      b.n_states), log)
+            # the per-step topics, for recorders
+            if self.pub_axles.get_subscription_count():
+                for j in range(b.n_states):
+                    m.publish(self.pub_axles, self.lay.encode(b.k0 + j, self.dt, b.x[j],
+                                                              b.xdot[j], b.f[j]), log)
+            if self.pub_next.get_subscription_count():
+                for j in range(b.n_states, b.x.shape[0]):
+                    m.publish(self.pub_next, self.lay.encode(b.k0 + j, self.dt, b.x[j],
+                                                             b.xdot[j]), log)
+        for ld in out.loads:
+            m.publish(self.pub_loads, self.lay.encode(ld.k, self.dt, ld.x, ld.xdot, ld.loads),
+                      log)
+        for body in out.bodies:
+            for v, rows in self.rows.items():
+                z = body.z[rows]
+                self.pub_state[v].publish(self._state_layout[v].encode(
+                    body.k, self.dt, z[:, 0], z[:, 1], z[:, 2]))
+        if out.status:
+            self._publish_status()
+        if out.done and self.settings['exit_when_done']:
+            self.done = True
+        if out.again:
+            self._ahead_timer.reset()
 
-    def _take_step(self, k: int, from_bridge: bool) -> None:
-        """
-        Step the sprung masses to ``t_k``; publish the state and the plan of ``k + 2``.
-
-        ``from_bridge``: ``self._surf`` holds the bridge's surface for step ``k``; otherwise
-        the road alone is under the wheels (no vehicle on the corridor).
-        """
-        if self.traffic is not None:
-            self._engaged(k)
-            self.plans.pop(k)
-            x, xd, f = self.traffic.fleet.step(k, self._surf[:, :3] if from_bridge else None,
-                                               self._engaged_axles)
-        else:
-            if not from_bridge:
-                x, xd = self.plans[k]
-                self._surf[:] = self.road.surface(x, xd, self._x_prev)
-            f = self.stepper.step(self._surf)
-            x, xd = self.plans.pop(k)     # the kinematics announced for this step
-        self._x_prev = x
-        m.publish(self.pub_axles, self.lay.encode(k, self.dt, x, xd, f), self.get_logger())
-        self._announce(k + LOOKAHEAD)
-        self.k = k
-        self._publish_states(k)
-
-    def _publish_states(self, k: int) -> None:
-        if not self._state_every or k % self._state_every:
-            return
-        z = self.stepper.z
-        for v, rows in self.rows.items():
-            self.pub_state[v].publish(self._state_layout[v].encode(k, self.dt, z[rows, 0],
-                                                                   z[rows, 1], z[rows, 2]))
-
-    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
-        for st in msg.status:
-            if st.hardware_id == m.BRIDGE_ID and m.status_values(st).get('state') \
-                    in ('finished', 'failed'):
-                if self.settings['exit_when_done'] and self.registered:
-                    self.get_logger().info(f'bridge {m.status_values(st)["state"]}: exiting')
-                    self.done = True
-
+    # --- status --------------------------------------------------------------------------------
     def while_waiting(self, text: str) -> None:
-        """Tell the bridge (on /diagnostics) that a lagging reader holds this truck back."""
-        if time.monotonic() - self._t_diag >= 0.25:
-            self._wait_text = text
-            try:
-                self._publish_diagnostics()
-            finally:
-                self._wait_text = ''
+        """Tell the bridge that a lagging reader holds this truck back (it is alive)."""
+        if time.monotonic() - self._t_status >= 0.25:
+            self._publish_status(held_back=True)
 
-    def _publish_diagnostics(self) -> None:
-        self._t_diag = time.monotonic()
-        rej = sum(self.rejected.values())
-        if self.dropped:
-            level, text = DiagnosticStatus.ERROR, f'dropped by the bridge at step {self.k}'
-        elif not self.registered:
-            level, text = DiagnosticStatus.OK, 'waiting for the bridge'
+    def _publish_status(self, held_back: bool = False) -> None:
+        """Publish the status on /vbi/trucks/status and on /diagnostics."""
+        self._t_status = time.monotonic()
+        st = self.side.status(held_back)
+        values = st.values()
+        rej = sum(n for _, n in st.rejected)
+        if st.dropped:
+            level, line = DiagnosticStatus.ERROR, f'dropped by the bridge at step {st.step}'
+        elif not st.registered:
+            level, line = DiagnosticStatus.OK, 'waiting for the bridge'
         else:
             level = DiagnosticStatus.WARN if rej else DiagnosticStatus.OK
-            text = f'step {self.k}' + (f', {rej} messages rejected' if rej else '')
-            if self._wait_text:
-                text += f', {self._wait_text}'
-        values = {'vehicles': ','.join(self.vehicles), 'axles': len(self.ids), 'step': self.k,
-                  'registered': self.registered, 'dropped': self.dropped}
-        for reason, count in self.rejected.items():
-            values[f'rejected/{reason}'] = count
+            line = (f'step {st.step}' + (f', {rej} messages rejected' if rej else '')
+                    + (', held back by a lagging reader' if held_back else ''))
+        name = f'{self.get_name()}: trucks'
+        self.pub_status.publish(m.diagnostic(name, m.TRUCK_ID, level, line, values))
         if self.traffic is not None:
             values.update(self.traffic.values())
             skipped = self.traffic.rejected
             if skipped and level == DiagnosticStatus.OK:
                 level = DiagnosticStatus.WARN
-                text += f', {skipped} feed records/vehicles skipped'
-        status = m.diagnostic(f'{self.get_name()}: trucks', HARDWARE_ID, level, text, values)
-        self.pub_diag.publish(m.diagnostic_array(m.step_stamp(max(self.k, 0), self.dt),
-                                                 [status]))
+                line += f', {skipped} feed records/vehicles skipped'
+        self.pub_diag.publish(m.diagnostic_array(m.step_stamp(max(st.step, 0), self.dt),
+                                                 [m.diagnostic(name, m.TRUCK_ID, level, line,
+                                                               values)]))
 
     def finish(self, interrupted: bool) -> None:
         """Let the readers take the last states (unless interrupted); write the result file."""
         if not interrupted and rclpy.ok():
-            # samples not yet acknowledged by a lagging reader (the monitor) die with us
+            # samples not yet acknowledged by a lagging reader (recorder, monitor) die with us
             try:
-                m.wait_for_acks((self.pub_axles, self.pub_next), 30.0)
+                m.wait_for_acks([p for p in (self.pub_axles, self.pub_next, self.pub_loads,
+                                             self.pub_vehicles) if p is not None], 30.0)
             except RCLError:
                 pass
-        self.write_result({'node': self.get_fully_qualified_name(), 'vehicles': self.vehicles,
-                           'step': self.k, 'steps_ahead': self.steps_ahead,
+        side = self.side
+        self.write_result({'node': self.get_fully_qualified_name(),
+                           'vehicles': list(side.vehicles), 'step': side.k,
+                           'steps_ahead': side.steps_ahead,
                            'traffic': self.traffic.values() if self.traffic else None,
-                           'dropped': self.dropped,
-                           'rejected': dict(self.rejected)})
+                           'dropped': side.dropped, 'rejected': dict(side.rejected)})
 
 
 def main(args: Optional[List[str]] = None) -> int:
