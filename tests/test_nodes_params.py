@@ -21,7 +21,6 @@ import yaml
 from vbi_twin.commands.launch import (child_env, nested, plan_nodes, resolve_config,
                                       split_vehicles, traffic_config, write_params)
 from vbi_twin.core.config import VbiConfig
-from vbi_twin.core.errors import ConfigError
 from vbi_twin.io.config import load_config, to_params
 from vbi_twin.nodes import messages as m
 
@@ -63,9 +62,8 @@ def test_launch_coupling_defaults_to_block_and_an_explicit_set_wins():
     assert _coupling(['--coupling', 'block', '--set', 'solver.coupling=staggered']) \
         == 'staggered'
     feed = str(ROOT / 'config' / 'traffic' / 'sample_wim.csv')
-    assert _coupling(['--traffic', feed]) == 'staggered'     # slots are admitted per step
-    with pytest.raises(ConfigError, match='solver.coupling'):
-        _coupling(['--traffic', feed, '--coupling', 'block'])
+    assert _coupling(['--traffic', feed]) == 'block'         # slots are admitted per block
+    assert _coupling(['--traffic', feed, '--coupling', 'staggered']) == 'staggered'
 
 
 NODE_CASES = [

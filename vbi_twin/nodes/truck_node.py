@@ -117,7 +117,7 @@ class TruckNode(TwinNode):
                                                 m.LIVENESS_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, m.DIAGNOSTICS, m.DIAG_QOS)
         self.sub_surface = self.create_subscription(Float64MultiArray, m.SURFACE_BLOCK,
-                                                    self._on_surface, m.EXCHANGE_QOS)
+                                                    self._on_surface_block, m.EXCHANGE_QOS)
         self.create_subscription(DiagnosticStatus, m.BRIDGE_STATUS, self._on_bridge_status,
                                  m.LATCHED_QOS)
         self.create_timer(0.05, self._poll)
@@ -145,7 +145,12 @@ class TruckNode(TwinNode):
             return
         self._dispatch(self.side.register(time.monotonic()))
 
-    def _on_surface(self, msg: Float64MultiArray) -> None:
+    @property
+    def rejected(self) -> dict:
+        """Messages rejected so far, by reason."""
+        return self.side.rejected
+
+    def _on_surface_block(self, msg: Float64MultiArray) -> None:
         try:
             blk = eb.decode_surface(msg)
         except m.Rejected as err:

@@ -31,9 +31,10 @@ import numpy as np
 
 from vbi_twin.core.engagement import corridor_extent, engaged_vehicles
 from vbi_twin.core.errors import ConfigError
-from vbi_twin.core.stepper import BridgeStepper, FleetStepper
-from vbi_twin.core.vehicles import Fleet
-from vbi_twin.topics import LOADS_EVERY, MALFORMED, NON_FINITE, OUT_OF_ORDER, REJECT_REASONS
+from vbi_twin.protocol.truck_vehicles import (Admission, BodyState, ConfiguredVehicles,
+                                              SlotVehicles)
+from vbi_twin.topics import (LOADS_EVERY, MALFORMED, NON_FINITE, OUT_OF_ORDER, REJECT_REASONS,
+                             SURFACE_BLOCK)
 
 #: Steps taken ahead (off the corridor) per :meth:`TruckSide.run_ahead` call.
 RUN_AHEAD_BATCH = 100
@@ -51,14 +52,6 @@ class AxleBlockOut:
 
 
 @dataclass(frozen=True)
-class BodyState:
-    """Body states ``z`` (n_axles, 3: m up +, m/s, m/s^2) of our axles at step ``k``."""
-
-    k: int
-    z: np.ndarray
-
-
-@dataclass(frozen=True)
 class LoadsOut:
     """A ``/vbi/traffic/loads`` message: static slot loads (N) from step ``k`` on."""
 
@@ -66,20 +59,6 @@ class LoadsOut:
     x: np.ndarray
     xdot: np.ndarray
     loads: np.ndarray
-
-
-@dataclass(frozen=True)
-class Admission:
-    """A vehicle of a traffic stream that took a slot (a ``/vbi/traffic/vehicles`` message)."""
-
-    step: int
-    slot: int
-    vehicle: str
-    loads_N: Tuple[float, ...]
-    t_on: float
-    t_off: float
-    speed: float
-    direction: int
 
 
 @dataclass(frozen=True)
@@ -141,79 +120,6 @@ class TruckStatus:
         return out
 
 
-class _Configured:
-    """The configured vehicles ``chosen`` (indices into the fleet's names)."""
-
-    def __init__(self, model: Any, chosen: Sequence[int]) -> None:
-        fleet = model.fleet
-        mask = np.isin(fleet.vehicle, chosen)
-        self.sub = Fleet(fleet.veh[mask], fleet.kin[mask], fleet.vehicle[mask], fleet.names)
-        self.stepper = FleetStepper(self.sub, model.structure.nm, model.profile)
-        self.road = BridgeStepper(model.structure, model.profile)
-        self.dt = model.dt
-        self.axles = np.flatnonzero(mask)
-        self.vehicle = np.unique(self.sub.vehicle, return_inverse=True)[1]
-        self.n_vehicles = len(chosen)
-        self.static_loads = self.sub.static_loads
-
-    def boundary(self, e: int) -> Tuple[List[Admission], np.ndarray]:
-        return [], np.zeros(0, dtype=np.int64)
-
-    def kinematics(self, k: int) -> Tuple[np.ndarray, np.ndarray, Optional[np.ndarray]]:
-        x, xd = self.stepper.kinematics(k * self.dt)
-        return x, xd, None
-
-    def step_block(self, k0: int, rows: int, bridge: Optional[np.ndarray],
-                   engaged: np.ndarray, cuts: Sequence[int]) -> tuple:
-        n = len(self.axles)
-        px, pv = np.empty((rows + 1, n)), np.empty((rows + 1, n))
-        for j in range(rows + 1):
-            px[j], pv[j], _ = self.kinematics(k0 - 1 + j)
-        surf = np.zeros((rows, n, 4))
-        if bridge is None:
-            for j in range(rows):
-                surf[j] = self.road.surface(px[j + 1], pv[j + 1], px[j])
-        else:
-            surf[:, :, :3] = bridge
-        # in one kernel call per segment that ends at a step of a body-state message
-        parts, bodies, j0 = [], [], 0
-        for j1 in list(cuts) + ([rows] if not cuts or cuts[-1] < rows else []):
-            parts.append(self.stepper.step_block(surf[j0:j1]))
-            if j1 in cuts:
-                bodies.append(BodyState(k0 + j1 - 1, self.stepper.z.copy()))
-            j0 = j1
-        return px[1:], pv[1:], np.concatenate(parts), bodies
-
-
-class _Slots:
-    """The slots of a traffic stream (:class:`~vbi_twin.core.slots.SlotFleet`)."""
-
-    def __init__(self, model: Any, slots: Any) -> None:
-        self.slots = slots
-        fleet = model.fleet
-        self.axles = np.arange(fleet.n_axles)
-        self.vehicle = np.asarray(fleet.vehicle, dtype=np.int64)
-        self.n_vehicles = len(fleet.names)
-        self.static_loads = None
-
-    def boundary(self, e: int) -> Tuple[List[Admission], np.ndarray]:
-        out, idx = [], []
-        table = self.slots.table
-        for occ, a in self.slots.boundary(e):
-            v = a.vehicle
-            out.append(Admission(occ.since, occ.slot, occ.name, occ.loads, a.t_on, a.t_off,
-                                 v.speed, v.direction))
-            idx.append(table.axle_index(occ.slot, len(occ.loads)))
-        return out, (np.concatenate(idx) if idx else np.zeros(0, dtype=np.int64))
-
-    def kinematics(self, k: int) -> Tuple[np.ndarray, np.ndarray, Optional[np.ndarray]]:
-        return self.slots.kinematics(k)
-
-    def step_block(self, k0: int, rows: int, bridge: Optional[np.ndarray],
-                   engaged: np.ndarray, cuts: Sequence[int]) -> tuple:
-        return (*self.slots.step_block(k0, rows, bridge, engaged), [])
-
-
 class TruckSide:
     """
     The truck's side of the coupling protocol for the vehicles ``vehicles``.
@@ -253,7 +159,8 @@ class TruckSide:
         if not (isinstance(block_steps, int) and block_steps >= 1):
             raise ConfigError('solver.block_steps', block_steps, 'an integer >= 1')
         chosen = sorted(names.index(v) for v in subset)
-        self.side = _Slots(model, slots) if slots is not None else _Configured(model, chosen)
+        self.side = (SlotVehicles(model, slots) if slots is not None
+                     else ConfiguredVehicles(model, chosen))
         self.vehicles = tuple(names[v] for v in chosen)
         self.axle_idx = self.side.axles
         self.K = block_steps
@@ -373,8 +280,8 @@ class TruckSide:
         self.rejected[reason] = self.rejected.get(reason, 0) + 1
         n = sum(self.rejected.values())
         if n <= 20 or n % 1000 == 0:
-            out.notes.append(('warning', f'rejected a surface block: {reason}: {detail} '
-                                         f'({n} so far)'))
+            out.notes.append(('warning', f'rejected a message on {SURFACE_BLOCK}: {reason}: '
+                                         f'{detail} ({n} so far)'))
         out.status = True
         return out.freeze()
 

@@ -1,0 +1,126 @@
+"""
+The vehicles of one truck node behind one interface: configured vehicles or traffic slots.
+
+:class:`~vbi_twin.protocol.truck_side.TruckSide` plans, steps and reports the vehicles of its
+node through these two adapters: :class:`ConfiguredVehicles` (vehicles of the configuration, a
+:class:`~vbi_twin.core.stepper.FleetStepper`) and :class:`SlotVehicles` (a traffic stream on
+slots, a :class:`~vbi_twin.core.slots.SlotFleet`).  Each gives the kinematics of a step, what
+changes at a block boundary, and steps a block on the bridge's surfaces or the road alone.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, List, Optional, Sequence, Tuple
+
+import numpy as np
+
+from vbi_twin.core.stepper import BridgeStepper, FleetStepper
+from vbi_twin.core.vehicles import Fleet
+
+
+@dataclass(frozen=True)
+class BodyState:
+    """Body states ``z`` (n_axles, 3: m up +, m/s, m/s^2) of our axles at step ``k``."""
+
+    k: int
+    z: np.ndarray
+
+
+@dataclass(frozen=True)
+class Admission:
+    """A vehicle of a traffic stream that took a slot (a ``/vbi/traffic/vehicles`` message)."""
+
+    step: int
+    slot: int
+    vehicle: str
+    loads_N: Tuple[float, ...]
+    t_on: float
+    t_off: float
+    speed: float
+    direction: int
+
+
+class ConfiguredVehicles:
+    """The configured vehicles ``chosen`` (indices into the fleet's names)."""
+
+    def __init__(self, model: Any, chosen: Sequence[int]) -> None:
+        fleet = model.fleet
+        mask = np.isin(fleet.vehicle, chosen)
+        self.sub = Fleet(fleet.veh[mask], fleet.kin[mask], fleet.vehicle[mask], fleet.names)
+        self.stepper = FleetStepper(self.sub, model.structure.nm, model.profile)
+        self.road = BridgeStepper(model.structure, model.profile)
+        self.dt = model.dt
+        self.axles = np.flatnonzero(mask)
+        self.vehicle = np.unique(self.sub.vehicle, return_inverse=True)[1]
+        self.n_vehicles = len(chosen)
+        self.static_loads = self.sub.static_loads
+
+    def boundary(self, e: int) -> Tuple[List[Admission], np.ndarray]:
+        """Nothing changes at a block boundary: no admission, no axle."""
+        return [], np.zeros(0, dtype=np.int64)
+
+    def kinematics(self, k: int) -> Tuple[np.ndarray, np.ndarray, Optional[np.ndarray]]:
+        """Axle positions (m) and velocities (m/s) at step ``k``; no loads (None)."""
+        x, xd = self.stepper.kinematics(k * self.dt)
+        return x, xd, None
+
+    def step_block(self, k0: int, rows: int, bridge: Optional[np.ndarray],
+                   engaged: np.ndarray, cuts: Sequence[int]) -> tuple:
+        """
+        Step the sprung masses through the steps ``k0 .. k0 + rows - 1``.
+
+        ``bridge`` (rows, n, 3): the bridge's surfaces (None: the road alone); ``cuts``: rows
+        after which a :class:`BodyState` is taken.  Returns ``(x, xdot, f, bodies)``: arrays
+        (rows, n) of positions (m), velocities (m/s), contact forces (N, compression +).
+        """
+        n = len(self.axles)
+        px, pv = np.empty((rows + 1, n)), np.empty((rows + 1, n))
+        for j in range(rows + 1):
+            px[j], pv[j], _ = self.kinematics(k0 - 1 + j)
+        surf = np.zeros((rows, n, 4))
+        if bridge is None:
+            for j in range(rows):
+                surf[j] = self.road.surface(px[j + 1], pv[j + 1], px[j])
+        else:
+            surf[:, :, :3] = bridge
+        # in one kernel call per segment that ends at a step of a body-state message
+        parts, bodies, j0 = [], [], 0
+        for j1 in list(cuts) + ([rows] if not cuts or cuts[-1] < rows else []):
+            parts.append(self.stepper.step_block(surf[j0:j1]))
+            if j1 in cuts:
+                bodies.append(BodyState(k0 + j1 - 1, self.stepper.z.copy()))
+            j0 = j1
+        return px[1:], pv[1:], np.concatenate(parts), bodies
+
+
+class SlotVehicles:
+    """The slots of a traffic stream (:class:`~vbi_twin.core.slots.SlotFleet`)."""
+
+    def __init__(self, model: Any, slots: Any) -> None:
+        self.slots = slots
+        fleet = model.fleet
+        self.axles = np.arange(fleet.n_axles)
+        self.vehicle = np.asarray(fleet.vehicle, dtype=np.int64)
+        self.n_vehicles = len(fleet.names)
+        self.static_loads = None
+
+    def boundary(self, e: int) -> Tuple[List[Admission], np.ndarray]:
+        """Admissions and departures at boundary ``e``; the admitted vehicles' slot axles."""
+        out, idx = [], []
+        table = self.slots.table
+        for occ, a in self.slots.boundary(e):
+            v = a.vehicle
+            out.append(Admission(occ.since, occ.slot, occ.name, occ.loads, a.t_on, a.t_off,
+                                 v.speed, v.direction))
+            idx.append(table.axle_index(occ.slot, len(occ.loads)))
+        return out, (np.concatenate(idx) if idx else np.zeros(0, dtype=np.int64))
+
+    def kinematics(self, k: int) -> Tuple[np.ndarray, np.ndarray, Optional[np.ndarray]]:
+        """Slot axle positions (m), velocities (m/s) and static loads (N) at step ``k``."""
+        return self.slots.kinematics(k)
+
+    def step_block(self, k0: int, rows: int, bridge: Optional[np.ndarray],
+                   engaged: np.ndarray, cuts: Sequence[int]) -> tuple:
+        """As :meth:`ConfiguredVehicles.step_block` (no body states: slots have none)."""
+        return (*self.slots.step_block(k0, rows, bridge, engaged), [])
