@@ -57,6 +57,7 @@ INTEGRATION_FILES = frozenset({
     'test_nodes_lockstep.py',       # vbi-twin launch, 1 and 2 trucks
     'test_nodes_record.py',         # vbi-twin launch --record
     'test_nodes_traffic.py',        # vbi-twin launch --traffic, a live traffic topic
+    'test_nodes_truck.py',          # rclpy.init: a truck node and a peer on a live graph
     'test_opensees_reference.py',   # OpenSeesPy
     'test_replay_ros.py',           # vbi-twin replay onto a live graph
     'test_rerun_screenshot.py',     # the native rerun viewer, headless (Vulkan software driver)

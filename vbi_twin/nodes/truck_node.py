@@ -169,7 +169,13 @@ class TruckNode(TwinNode):
         """Publish what the protocol machine returned."""
         log = self.get_logger()
         for level, line in out.notes:
-            getattr(log, level)(line)
+            # (one call site per severity: rclpy's logger keeps the severity of a call site)
+            if level == 'error':
+                log.error(line)
+            elif level == 'warning':
+                log.warning(line)
+            else:
+                log.info(line)
         for a in out.admissions:
             m.publish(self.pub_vehicles, String(data=json.dumps(a.__dict__)), log)
         axles = self.side.axle_idx
