@@ -34,6 +34,7 @@ from std_msgs.msg import Float64MultiArray, String
 
 from vbi_twin.core.errors import ConfigError
 from vbi_twin.core.model import build_model
+from vbi_twin.core.stepper import FleetStepper
 from vbi_twin.nodes import exchange_block as eb
 from vbi_twin.nodes import messages as m
 from vbi_twin.nodes.messages import RCLError
@@ -81,6 +82,10 @@ class TruckNode(TwinNode):
         K = sv.block_steps if sv.coupling == 'block' else 1
         model = build_model(self.cfg)
         self.warm_up(model)
+        # and the block kernel of the sprung masses, on scratch state (a fresh install would
+        # compile it in the first block, silent for longer than the bridge's truck_timeout)
+        FleetStepper(model.fleet, model.structure.nm, model.profile).step_block(
+            np.zeros((1, model.fleet.n_axles, 4)))
         self.dt = dt = model.dt
         fleet = model.fleet
         subset = list(fleet.names) if s['vehicle_subset'] == ['*'] else s['vehicle_subset']
