@@ -57,16 +57,22 @@ class MiniBridge:
         self.w = [0.0]
         self.exchanges = 0
 
-    def take(self, out):
+    def take(self, out, axles=None):
+        """Take the rows of a truck node's blocks (``axles``: its fleet axles; None: all)."""
+        ax = np.arange(self.nax) if axles is None else axles
         for blk in out.blocks:
             for r in range(blk.x.shape[0]):
                 table = self.states if r < blk.n_states else self.plans
-                table[blk.k0 + r] = (blk.x[r], blk.f[r] if r < blk.n_states else blk.xdot[r])
+                row = table.setdefault(blk.k0 + r, (np.full(self.nax, np.nan),
+                                                    np.full(self.nax, np.nan)))
+                row[0][ax] = blk.x[r]
+                row[1][ax] = blk.f[r] if r < blk.n_states else blk.xdot[r]
 
     def surface(self):
         """The surface block of the next block, if due (None: nobody is on the corridor)."""
         e = min(self.b + self.K, self.n)
-        if self.sent == self.b or any(k not in self.plans for k in range(self.b + 1, e + 1)):
+        if self.sent == self.b or any(k not in self.plans or np.isnan(self.plans[k][0]).any()
+                                      for k in range(self.b + 1, e + 1)):
             return None
         self.sent = self.b
         px = np.array([self.plans[k][0] for k in range(self.b + 1, e + 1)])
@@ -83,7 +89,8 @@ class MiniBridge:
 
     def step(self):
         e = min(self.b + self.K, self.n)
-        if any(k not in self.states for k in range(self.b + 1, e + 1)):
+        if any(k not in self.states or np.isnan(self.states[k][0]).any()
+               for k in range(self.b + 1, e + 1)):
             return False
         xs = np.array([self.states[k][0] for k in range(self.b + 1, e + 1)])
         fs = np.array([self.states[k][1] for k in range(self.b + 1, e + 1)])
@@ -155,6 +162,36 @@ def test_running_ahead_is_batched_and_paced():
     assert 300 < free.k < 480 and free._engaged.any()
     k = free.k
     assert not free.run_ahead(1.0).blocks and free.k == k
+
+
+def test_two_truck_nodes_one_runs_ahead_while_the_other_is_on_the_corridor():
+    """Two machines, one vehicle each, far apart: the numbers of simulate() for both."""
+    K = 20
+    base = config('block', K)
+    v = base.vehicles[0]
+    cfg = replace(base, vehicles=(replace(v, name='a', entry_time=0.0),
+                                  replace(v, name='b', entry_time=2.5)))
+    model = build_model(cfg)
+    sides = [TruckSide(model, [name], K) for name in ('a', 'b')]
+    br = MiniBridge(model, K)
+    for side in sides:
+        br.take(side.register(0.0), side.axle_idx)
+    while br.b < br.n:
+        s = br.surface()
+        if s is not None:
+            for side in sides:
+                br.take(side.on_surface(s, 0.0), side.axle_idx)
+        if not br.step():
+            outs = [side.run_ahead(0.0) for side in sides]
+            for side, out in zip(sides, outs):
+                br.take(out, side.axle_idx)
+            assert any(o.blocks for o in outs), f'stuck at step {br.b}'
+    ref = simulate(cfg)
+    f = np.array([br.states[k][1] for k in range(br.n + 1)])
+    np.testing.assert_allclose(f, ref.contact_force, rtol=1e-9, atol=1e-6)
+    # b waited at its start while a crossed; a ran ahead of the surfaces sent for b
+    assert sides[0].surfaces_ignored > 0 and sides[1].surfaces_ignored > 0
+    assert all(side.k == br.n and not side.rejected[OUT_OF_ORDER] for side in sides)
 
 
 def surfaces_for(side, k0, rows, value=0.0):
