@@ -67,8 +67,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument('--coupling', choices=('block', 'staggered'),
                    help='coupling the nodes run, overriding the configuration\'s '
                         'solver.coupling (a --set solver.coupling=... wins): block = one '
-                        'bridge <-> truck exchange per solver.block_steps steps (default; '
-                        "'staggered' for a traffic feed), staggered = one per step")
+                        'bridge <-> truck exchange per solver.block_steps steps (default), '
+                        'staggered = one per step (blocks of 1 step)')
     p.add_argument('--trucks', type=int, default=1, metavar='N',
                    help='number of truck nodes; the vehicles are split among them (default 1)')
     p.add_argument('--json', action='store_true', help='print one JSON object')

@@ -1,1 +1,1 @@
-"""The twin's protocol state machines, ROS-free: fed decoded messages, they say what to send."""
+"""The coupling protocol of the twin's nodes as ROS-free state machines."""
