@@ -32,7 +32,7 @@
     solver:
       dt: 0.001             # s
       free_vibration: 1.0   # s after the last axle leaves the deck
-      coupling: staggered   # staggered | iterated
+      coupling: block       # block (one exchange per 20 steps) | staggered | iterated
       patch_length: 0.0     # m, tyre-patch filter (0: point contact)
     vehicles:
       names: [hl93]

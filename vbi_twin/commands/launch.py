@@ -66,8 +66,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help='realtime mode: simulated seconds per wall second (default 1)')
     p.add_argument('--coupling', choices=('block', 'staggered'),
                    help='coupling the nodes run, overriding the configuration\'s '
-                        'solver.coupling (a --set solver.coupling=... wins): block = one '
-                        'bridge <-> truck exchange per solver.block_steps steps (default), '
+                        'solver.coupling (default block; a --set solver.coupling=... wins): '
+                        'block = one bridge <-> truck exchange per solver.block_steps steps, '
                         'staggered = one per step (blocks of 1 step)')
     p.add_argument('--trucks', type=int, default=1, metavar='N',
                    help='number of truck nodes; the vehicles are split among them (default 1)')

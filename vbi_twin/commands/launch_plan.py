@@ -54,8 +54,8 @@ def resolve_config(args: argparse.Namespace) -> VbiConfig:
 
     The configuration goes through its ROS-parameter form (as the nodes see it), and the
     structural model is built once so that bad values fail here, before any node starts.
-    ``solver.coupling`` becomes ``--coupling`` (default ``'block'``) unless a
-    ``--set solver.coupling=...`` gives it.
+    ``--coupling`` overrides ``solver.coupling`` (default ``'block'``, as for every command)
+    unless a ``--set solver.coupling=...`` gives it.
 
     Raises
     ------
@@ -66,8 +66,8 @@ def resolve_config(args: argparse.Namespace) -> VbiConfig:
     cfg = config_from_args(args)
     explicit = any(o.split('=', 1)[0].strip() == 'solver.coupling'
                    for o in (getattr(args, 'overrides', None) or []))
-    if not explicit and cfg.solver.coupling != 'iterated':
-        chosen = getattr(args, 'coupling', None) or 'block'
+    chosen = getattr(args, 'coupling', None)
+    if chosen and not explicit:
         cfg = with_overrides(cfg, {'solver.coupling': chosen})
     cfg = from_params(to_params(cfg))
     if cfg.solver.coupling == 'iterated':

@@ -66,12 +66,13 @@ class SolverConfig:
     free_vibration : float
         Time (s) simulated after the last axle leaves the deck.
     coupling : str
-        ``'staggered'``: one exchange per step (the block coupling with one step per block);
-        ``'iterated'``: exchanges repeated to convergence (fully coupled);
-        ``'block'``: one exchange per ``block_steps`` steps (the structure predicts the block
-        with the contact forces held, the vehicles step it, the structure retakes it with
-        their forces; :func:`vbi_twin.core.kernels.run_block_steps`).  ``block_steps = 1`` is
-        the staggered scheme.
+        ``'block'`` (default): one exchange per ``block_steps`` steps (the structure predicts
+        the block with the contact forces held, the vehicles step it, the structure retakes
+        it with their forces; :func:`vbi_twin.core.kernels.run_block_steps`), the scheme of
+        the live twin, so that ``vbi-twin crossing`` and ``vbi-twin launch`` give the same
+        numbers; ``'staggered'``: one exchange per step (the block coupling with one step per
+        block); ``'iterated'``: exchanges repeated to convergence (fully coupled, in-process
+        only).
     block_steps : int
         Steps per exchange of the ``'block'`` coupling.
     tolerance : float
@@ -97,7 +98,7 @@ class SolverConfig:
 
     dt: float = 1e-3
     free_vibration: float = 1.0
-    coupling: str = 'staggered'
+    coupling: str = 'block'
     block_steps: int = 20
     tolerance: float = 1e-10
     max_iterations: int = 50
