@@ -97,6 +97,7 @@ def test_case_study_converges_in_dt_and_mesh():
 
 def test_stepper_reproduces_compiled_driver_and_iterated_scheme_agrees():
     cfg = dataclasses.replace(_case(free_vibration=0.3), slab=SlabConfig(length=4.0))
+    cfg = dataclasses.replace(cfg, solver=dataclasses.replace(cfg.solver, coupling='staggered'))
     model = build_model(cfg)
     res = simulate(cfg, model)
     br = BridgeStepper(model.structure, model.profile)

@@ -24,7 +24,7 @@ from vbi_twin.core.errors import DivergenceError, UnphysicalResponseError
 from vbi_twin.core.model import build_model
 from vbi_twin.core.stepper import BridgeStepper, FleetStepper
 from vbi_twin.core.stream import TrafficStream
-from vbi_twin.core.stream_engines import block_steps, run_coupled
+from vbi_twin.core.drive import block_steps, run_coupled
 from vbi_twin.core.structures import band_to_dense
 from vbi_twin.core.traffic import record_to_vehicle, TrafficRecord, vehicles_from_records
 from vbi_twin.core.vehicles import build_fleet, Fleet

@@ -28,7 +28,7 @@ SAMPLE = ROOT / 'config' / 'traffic' / 'sample_wim.csv'
 
 
 def _cfg(**solver):
-    solver = {'free_vibration': 0.2, **solver}
+    solver = {'free_vibration': 0.2, 'coupling': 'staggered', **solver}
     return VbiConfig(deck=DeckConfig(span=25.0, area=2.0, inertia=0.12, modulus=2.75e10,
                                      density=2400.0, n_elements=10),
                      slab=SlabConfig(length=3.0, n_elements=4), solver=SolverConfig(**solver))
@@ -298,7 +298,7 @@ def test_cli_traffic_runs_the_block_coupling(tmp_path, capsys):
     assert cli.main(base + blocks) == 0
     got = json.loads(capsys.readouterr().out)
     assert got['coupling'] == 'block' and got['block_steps'] == 7
-    assert cli.main(base) == 0
+    assert cli.main(base + ['--set', 'solver.coupling=staggered']) == 0
     stagger = json.loads(capsys.readouterr().out)
     assert stagger['coupling'] == 'staggered' and stagger['block_steps'] == 1
     from vbi_twin.io.config import load_config

@@ -39,7 +39,7 @@ from vbi_twin.commands.common import _finite, _json_default, add_config_args, co
 from vbi_twin.core.errors import ConfigError, DivergenceError, VbiError
 from vbi_twin.core.config import SolverConfig
 from vbi_twin.core.stream import CROSSING_COLUMNS, LIMIT, TrafficStream
-from vbi_twin.core.stream_engines import block_steps
+from vbi_twin.core.drive import block_steps
 from vbi_twin.core.traffic import KMH_MS, LIMITS, vehicles_from_records
 from vbi_twin.io.outputs import check_output_dir
 from vbi_twin.io.traffic import CrossingCsv, detect_file_format, FeedStats, read_feed

@@ -28,7 +28,9 @@ import numpy as np
 from vbi_twin.core import kernels
 from vbi_twin.core.config import SolverConfig
 from vbi_twin.core.jit import kernel
-from vbi_twin.core.model import Model
+from vbi_twin.core.model import Model, StructuralModel
+from vbi_twin.core.profiles import ProfileArrays
+from vbi_twin.core.vehicles import Fleet
 
 
 @dataclass(frozen=True)
@@ -213,6 +215,61 @@ class _Keeper:
         return Snapshots(np.array(cols[0], dtype=np.int64), *(np.array(c) for c in cols[1:]))
 
 
+def block_steps(solver: SolverConfig) -> int:
+    """Return the steps per exchange: ``solver.block_steps`` for the block coupling, else 1."""
+    return int(solver.block_steps) if solver.coupling == 'block' else 1
+
+
+def run_coupled(structure: StructuralModel, profile: ProfileArrays, solver: SolverConfig,
+                fleet: Fleet, state: Tuple[np.ndarray, ...], f_hold: np.ndarray, k0: int,
+                n: int, operators: Tuple[np.ndarray, ...],
+                outs: Tuple[np.ndarray, ...]) -> Tuple[int, int]:
+    """
+    Run ``n`` coupled steps in place with the compiled loop of ``solver.coupling``.
+
+    Parameters
+    ----------
+    structure, profile : StructuralModel, ProfileArrays
+        The structures and the road profile.
+    solver : SolverConfig
+        Coupling scheme, block length, iteration tolerance and limit.
+    fleet : Fleet
+        The axles (``veh``, ``kin``).
+    state : (u, v, a, z)
+        Structural state (free DOFs) and body states (n_axles, 3) at step ``k0``, updated.
+    f_hold : ndarray (n_axles,)
+        Contact forces (N) at step ``k0`` (held by the first block of the block coupling),
+        updated to those of the last step run.
+    k0, n : int
+        Global index of the first step's start, and the number of steps.
+    operators : (rec_n, rec_d, rec_w)
+        Recorded responses (:func:`vbi_twin.core.kernels.record_operators`).
+    outs : (out_x, out_f, out_z, out_s, out_rec)
+        Output arrays of :func:`vbi_twin.core.kernels.run_steps`, ``n`` rows.
+
+    Returns
+    -------
+    (steps_done, exchanges) : tuple of int
+        ``steps_done < n`` when the state became non-finite; ``exchanges`` counts coupling
+        iterations (staggered, iterated) or blocks (block).
+
+    """
+    sm, pa, asm = structure, profile, structure.asm
+    common = (asm.geo, asm.edofs, pa.prof, pa.amp, pa.wn, pa.ph, pa.kinks, sm.m_kernel,
+              sm.c_kernel, sm.k_eff_kernel, sm.nm, np.ascontiguousarray(fleet.veh),
+              np.ascontiguousarray(fleet.kin)) + tuple(state)
+    if solver.coupling == 'block':
+        done, exchanges = kernels.run_block_steps(*common, f_hold, k0, n, solver.block_steps,
+                                                  *operators, *outs)
+    else:
+        done, exchanges = kernels.run_steps(*common, k0, n, solver.coupling == 'iterated',
+                                            solver.tolerance, solver.max_iterations,
+                                            *operators, *outs)
+        if done:
+            f_hold[:] = outs[1][done - 1]
+    return int(done), int(exchanges)
+
+
 def drive(model: Model, solver: SolverConfig, state: State, probes: np.ndarray,
           snapshot_every: int = 0, snapshot_at: Sequence[int] = (),
           steps: Optional[int] = None) -> Run:
@@ -266,12 +323,12 @@ def drive(model: Model, solver: SolverConfig, state: State, probes: np.ndarray,
         keep.take(k0, u, v, a, z, f_hold, state.surf)
     outs = (out_x, out_f, out_z, out_s, out_rec)
     if keep is None:
-        done, iters = _compiled(common, solver, f_hold, k0, m, rec, outs)
+        done, iters = run_coupled(sm, pa, solver, fleet, (u, v, a, z), f_hold.copy(), k0, m,
+                                  rec, tuple(o[1:] for o in outs))
     elif solver.coupling == 'iterated':
         done, iters = _iterated_steps(common, solver, k0, m, rec, outs, keep)
     else:
-        k = solver.block_steps if solver.coupling == 'block' else 1
-        done, iters = _block_steps(common, k, f_hold, k0, m, rec, outs, keep)
+        done, iters = _block_steps(common, block_steps(solver), f_hold, k0, m, rec, outs, keep)
     snaps = keep.snapshots() if keep is not None else None
     if snaps is not None and snaps.steps[-1] == k0 + done:
         surf = snaps.surf[-1]
@@ -280,16 +337,6 @@ def drive(model: Model, solver: SolverConfig, state: State, probes: np.ndarray,
         surf[:, 0] = out_s[done]
     final = State(k0 + done, u, v, a, z, out_f[done].copy(), surf.copy())
     return Run(out_x, out_f, out_z, out_s, out_rec, done, iters, snaps, final)
-
-
-def _compiled(common: tuple, solver: SolverConfig, f_hold: np.ndarray, k0: int, m: int,
-              rec: tuple, outs: tuple) -> Tuple[int, int]:
-    """Run all steps in one call of the compiled loop."""
-    rows = tuple(o[1:] for o in outs)
-    if solver.coupling == 'block':
-        return kernels.run_block_steps(*common, f_hold, k0, m, solver.block_steps, *rec, *rows)
-    return kernels.run_steps(*common, k0, m, solver.coupling == 'iterated', solver.tolerance,
-                             solver.max_iterations, *rec, *rows)
 
 
 def _block_steps(common: tuple, block: int, f_hold: np.ndarray, k0: int, m: int, rec: tuple,

@@ -31,76 +31,19 @@ on one (or at the end of the run) thus runs the blocks of one uninterrupted
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Tuple
 
 import numpy as np
 
 from vbi_twin.core import kernels
 from vbi_twin.core.config import SolverConfig
 from vbi_twin.core.errors import DivergenceError
-from vbi_twin.core.model import Model, StructuralModel
-from vbi_twin.core.profiles import ProfileArrays
+from vbi_twin.core.model import Model
 from vbi_twin.core.stepper import BridgeStepper
+from vbi_twin.core.drive import block_steps, run_coupled
 from vbi_twin.core.vehicle_schedule import DynamicFleet
-from vbi_twin.core.vehicles import Fleet
 
 #: The engines, by name.
 ENGINES = ('compiled', 'step')
-
-
-def block_steps(solver: SolverConfig) -> int:
-    """Return the steps per exchange: ``solver.block_steps`` for the block coupling, else 1."""
-    return int(solver.block_steps) if solver.coupling == 'block' else 1
-
-
-def run_coupled(structure: StructuralModel, profile: ProfileArrays, solver: SolverConfig,
-                fleet: Fleet, state: Tuple[np.ndarray, ...], f_hold: np.ndarray, k0: int,
-                n: int, operators: Tuple[np.ndarray, ...],
-                outs: Tuple[np.ndarray, ...]) -> Tuple[int, int]:
-    """
-    Run ``n`` coupled steps in place with the compiled loop of ``solver.coupling``.
-
-    Parameters
-    ----------
-    structure, profile : StructuralModel, ProfileArrays
-        The structures and the road profile.
-    solver : SolverConfig
-        Coupling scheme, block length, iteration tolerance and limit.
-    fleet : Fleet
-        The axles (``veh``, ``kin``).
-    state : (u, v, a, z)
-        Structural state (free DOFs) and body states (n_axles, 3) at step ``k0``, updated.
-    f_hold : ndarray (n_axles,)
-        Contact forces (N) at step ``k0`` (held by the first block of the block coupling),
-        updated to those of the last step run.
-    k0, n : int
-        Global index of the first step's start, and the number of steps.
-    operators : (rec_n, rec_d, rec_w)
-        Recorded responses (:func:`vbi_twin.core.kernels.record_operators`).
-    outs : (out_x, out_f, out_z, out_s, out_rec)
-        Output arrays of :func:`vbi_twin.core.kernels.run_steps`, ``n`` rows.
-
-    Returns
-    -------
-    (steps_done, exchanges) : tuple of int
-        ``steps_done < n`` when the state became non-finite; ``exchanges`` counts coupling
-        iterations (staggered, iterated) or blocks (block).
-
-    """
-    sm, pa, asm = structure, profile, structure.asm
-    common = (asm.geo, asm.edofs, pa.prof, pa.amp, pa.wn, pa.ph, pa.kinks, sm.m_kernel,
-              sm.c_kernel, sm.k_eff_kernel, sm.nm, np.ascontiguousarray(fleet.veh),
-              np.ascontiguousarray(fleet.kin)) + tuple(state)
-    if solver.coupling == 'block':
-        done, exchanges = kernels.run_block_steps(*common, f_hold, k0, n, solver.block_steps,
-                                                  *operators, *outs)
-    else:
-        done, exchanges = kernels.run_steps(*common, k0, n, solver.coupling == 'iterated',
-                                            solver.tolerance, solver.max_iterations,
-                                            *operators, *outs)
-        if done:
-            f_hold[:] = outs[1][done - 1]
-    return int(done), int(exchanges)
 
 
 @dataclass(frozen=True)
