@@ -1,9 +1,9 @@
 """
-The block exchange of the ``'block'`` coupling: K steps per bridge <-> truck round trip.
+The block exchange on the wire: K >= 1 steps per bridge <-> truck round trip.
 
-With ``solver.coupling: block`` the bridge and the truck nodes exchange one message each way
-per block of ``K = solver.block_steps`` steps instead of one per step (see
-:mod:`vbi_twin.nodes.bridge_node` for the protocol and
+The bridge and the truck nodes exchange one message each way per block of ``K`` steps
+(``K = solver.block_steps`` with ``solver.coupling: block``, ``K = 1`` with ``staggered``; see
+:mod:`vbi_twin.protocol.bridge_side` for the protocol and
 :func:`vbi_twin.core.kernels.run_block_steps` for the numerics).  Block ``b`` holds the steps
 ``b K + 1 .. min((b + 1) K, n)``.  Both messages are std_msgs/Float64MultiArray, row-major,
 with a header in front of the rows (``layout.data_offset`` values):
@@ -28,20 +28,20 @@ with a header in front of the rows (``layout.data_offset`` values):
 
 The first ``ks`` rows are axle states (after the truck took those steps; at registration the
 single row of step 0 with the static axle loads as f), the others the kinematics announced for
-the next block (f is NaN).
+the next block (f is NaN).  The checks of the numbers are in :mod:`vbi_twin.protocol.blocks`.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-import math
 from typing import Dict, Optional, Sequence, Tuple
 
 import numpy as np
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout
 
-from vbi_twin.nodes.messages import (as_array, AxleGroup, AxleIndex, MALFORMED,
-                                     NEGATIVE_LOAD, NON_FINITE, Rejected, UNKNOWN_TRUCK)
+from vbi_twin.nodes.messages import as_array, MALFORMED
+from vbi_twin.protocol.blocks import (  # noqa: F401 - the decoded messages re-exported
+    axle_block, AxleBlock, AxleGroup, AxleIndex, group_of, Rejected, split_rows, surface_block,
+    SurfaceBlock)
 
 SURFACE_FIELDS = 's,ds/dt,d2s/dt2'
 AXLE_FIELDS = 'x,dx/dt,f'
@@ -123,62 +123,7 @@ def _rows(msg: Float64MultiArray, fields: str, head: int) -> tuple:
         raise Rejected(MALFORMED, f'layout {[(d.label, d.size) for d in dims]} offset '
                                   f'{lay.data_offset}, expected R x n x 3 ({fields}) '
                                   f'after {head} + n header values')
-    r, n = dims[0].size, dims[1].size
-    data = np.asarray(msg.data, dtype=float)
-    if data.size != head + n + r * n * 3:
-        raise Rejected(MALFORMED, f'{data.size} values for a header of {head + n} and '
-                                  f'{r} x {n} x 3')
-    top = data[:head + n]
-    if not math.isfinite(float(top.sum())) or (np.rint(top) != top).any() or top[0] < 0:
-        raise Rejected(MALFORMED, f'header {top[:head].tolist()} / axle indices: not step '
-                                  'counts and indices')
-    return (top[:head].astype(np.int64), top[head:].astype(np.int64),
-            data[head + n:].reshape(r, n, 3))
-
-
-def group_of(index: AxleIndex, axles: np.ndarray) -> AxleGroup:
-    """
-    Return the axle group of fleet axle indices (checked: unknown axles, incomplete vehicles).
-
-    Raises
-    ------
-    Rejected
-        ``unknown_truck`` for an index outside the fleet, ``malformed`` for duplicates or a
-        vehicle whose axles are not all present.
-
-    """
-    n_fleet = len(index.ids)
-    if np.any(axles < 0) or np.any(axles >= n_fleet):
-        raise Rejected(UNKNOWN_TRUCK, f'axle index outside the fleet of {n_fleet} axles')
-    if len(np.unique(axles)) != len(axles):
-        raise Rejected(MALFORMED, 'duplicate axle indices')
-    return index.group([index.ids[j] for j in axles])
-
-
-@dataclass(frozen=True)
-class SurfaceBlock:
-    """A decoded ``/vbi/surface/block`` message (``surf`` shape ``(K, n, 3)``)."""
-
-    k0: int
-    axles: np.ndarray
-    surf: np.ndarray
-
-
-@dataclass(frozen=True)
-class AxleBlock:
-    """A decoded ``/vbi/axles/block`` message (arrays shape ``(R, n)``)."""
-
-    k0: int
-    n_states: int
-    group: AxleGroup
-    x: np.ndarray
-    xdot: np.ndarray
-    f: np.ndarray
-
-    @property
-    def n_rows(self) -> int:
-        """Rows (consecutive steps from ``k0``)."""
-        return int(self.x.shape[0])
+    return split_rows(msg.data, head, dims[0].size, dims[1].size)
 
 
 def decode_surface(msg: Float64MultiArray) -> SurfaceBlock:
@@ -191,10 +136,7 @@ def decode_surface(msg: Float64MultiArray) -> SurfaceBlock:
         ``malformed`` (layout, header) or ``non_finite``.
 
     """
-    top, axles, rows = _rows(msg, SURFACE_FIELDS, 1)
-    if not math.isfinite(float(rows.sum())):      # (NaN and inf propagate through the sum)
-        raise Rejected(NON_FINITE, 'NaN or inf in a surface block')
-    return SurfaceBlock(int(top[0]), axles, rows)
+    return surface_block(*_rows(msg, SURFACE_FIELDS, 1))
 
 
 def decode_axles(msg: Float64MultiArray, index: AxleIndex, n_steps: Optional[int] = None,
@@ -202,32 +144,14 @@ def decode_axles(msg: Float64MultiArray, index: AxleIndex, n_steps: Optional[int
     """
     Check and decode a ``/vbi/axles/block`` message against the fleet of ``index``.
 
-    ``groups`` caches the axle groups of the index lists seen (the caller's dict).
+    ``groups`` caches the axle groups of the index lists seen (the caller's dict); the checks
+    are :func:`vbi_twin.protocol.blocks.axle_block`'s.
 
     Raises
     ------
     Rejected
         ``malformed`` (layout, header, rows past ``n_steps``), ``unknown_truck``,
-        ``non_finite`` (NaN or inf in a position, velocity or state force) or
-        ``negative_load`` (a static axle load <= 0 at registration, step 0).
+        ``non_finite`` or ``negative_load``.
 
     """
-    top, axles, rows = _rows(msg, AXLE_FIELDS, 2)
-    k0, ks = int(top[0]), int(top[1])
-    if not 0 <= ks <= rows.shape[0] or (n_steps is not None and k0 + rows.shape[0] - 1
-                                        > n_steps):
-        raise Rejected(MALFORMED, f'{ks} state rows of {rows.shape[0]} from step {k0}'
-                                  + (f' (the run has {n_steps} steps)' if n_steps else ''))
-    key = axles.tobytes()
-    group = groups.get(key) if groups is not None else None
-    if group is None:
-        group = group_of(index, axles)
-        if groups is not None and len(groups) < 256:
-            groups[key] = group
-    x, xdot, f = rows[:, :, 0], rows[:, :, 1], rows[:, :, 2]
-    if not math.isfinite(float(rows[:, :, :2].sum() + f[:ks].sum())):
-        raise Rejected(NON_FINITE, 'NaN or inf in an axle block')
-    if k0 == 0 and ks and np.any(f[0] <= 0.0):
-        raise Rejected(NEGATIVE_LOAD, f'static axle loads {f[0].tolist()} N at registration '
-                                      '(must be > 0)')
-    return AxleBlock(k0, ks, group, x, xdot, f)
+    return axle_block(*_rows(msg, AXLE_FIELDS, 2), index, n_steps, groups)

@@ -31,7 +31,8 @@ from sensor_msgs.msg import JointState
 
 from vbi_twin import cdr
 from vbi_twin.cdr import clock_bytes, Decoded, JointStateLayout, PolygonLayout  # noqa: F401
-from vbi_twin.core.vehicles import Fleet
+from vbi_twin.protocol.blocks import (  # noqa: F401 - re-exported for the nodes
+    AxleGroup, AxleIndex, axle_ids, Rejected, split_axle_id)
 from vbi_twin.topics import (  # noqa: F401 - re-exported for the nodes
     ALIVE_QOS as ALIVE_SPEC, AXLES, AXLES_BLOCK, AXLES_NEXT, BRIDGE_ID, BRIDGE_STATUS, CLOCK,
     CLOCK_QOS as CLOCK_SPEC, CROSSINGS, DIAG_QOS as DIAG_SPEC, DIAGNOSTICS, DROPPED_TRUCK,
@@ -119,15 +120,6 @@ def wait_for_acks(pubs: Sequence[Any], timeout: float) -> bool:
     return not left
 
 
-class Rejected(Exception):
-    """An incoming message failed validation; ``reason`` is one of :data:`REJECT_REASONS`."""
-
-    def __init__(self, reason: str, detail: str) -> None:
-        self.reason = reason
-        self.detail = detail
-        super().__init__(f'{reason}: {detail}')
-
-
 # --- time stamps -------------------------------------------------------------------------------
 def step_stamp(k: int, dt: float) -> Time:
     """Stamp of step ``k`` (time ``k dt``), exact to the nanosecond."""
@@ -163,89 +155,6 @@ def stamp_step(stamp: Any, dt: float) -> int:
 def as_array(values: np.ndarray) -> array.array:
     """Convert a float64 array to the ``array('d')`` that message fields take without a loop."""
     return array.array('d', np.ascontiguousarray(values, dtype=float).tobytes())
-
-
-# --- axle naming -------------------------------------------------------------------------------
-def axle_ids(fleet: Fleet) -> List[str]:
-    """Axle ids ``<vehicle>/<i>`` of every axle of a fleet, in fleet order."""
-    ids = []
-    count: Dict[int, int] = {}
-    for j in range(fleet.n_axles):
-        v = int(fleet.vehicle[j])
-        i = count.get(v, 0)
-        count[v] = i + 1
-        ids.append(f'{fleet.names[v]}/{i}')
-    return ids
-
-
-def split_axle_id(axle_id: str) -> Tuple[str, str]:
-    """``'hl93/0' -> ('hl93', '0')``; the vehicle part is everything before the last slash."""
-    vehicle, _, index = axle_id.rpartition('/')
-    return vehicle, index
-
-
-class AxleGroup:
-    """
-    The axles named in one message: their vehicles and global axle indices.
-
-    Attributes
-    ----------
-    vehicles : ndarray of int
-        Indices of the vehicles the message covers (each with all of its axles).
-    axles : ndarray of int
-        Global axle index (fleet order) of each entry of the message.
-
-    """
-
-    def __init__(self, vehicles: np.ndarray, axles: np.ndarray) -> None:
-        self.vehicles = vehicles
-        self.vehicle_list = [int(v) for v in vehicles]
-        self.axles = axles
-
-
-class AxleIndex:
-    """Resolve the axle names of messages against the fleet of the configuration."""
-
-    def __init__(self, fleet: Fleet) -> None:
-        self.names = list(fleet.names)
-        self.ids = axle_ids(fleet)
-        self.global_index = {axle_id: j for j, axle_id in enumerate(self.ids)}
-        self.vehicle_of = np.asarray(fleet.vehicle, dtype=np.int64)
-        self.n_axles_of = np.bincount(self.vehicle_of, minlength=len(self.names))
-        self._cache: Dict[tuple, AxleGroup] = {}
-
-    def group(self, names: Sequence[str]) -> AxleGroup:
-        """
-        Return the :class:`AxleGroup` of a list of axle names (cached per list).
-
-        Raises
-        ------
-        Rejected
-            ``unknown_truck`` for a vehicle or axle not in the configuration, ``malformed``
-            when a vehicle's axles are not all present.
-
-        """
-        key = tuple(names)
-        hit = self._cache.get(key)
-        if hit is not None:
-            return hit
-        axles = np.empty(len(key), dtype=np.int64)
-        for i, axle_id in enumerate(key):
-            j = self.global_index.get(axle_id)
-            if j is None:
-                vehicle = split_axle_id(axle_id)[0]
-                what = 'axle' if vehicle in self.names else 'truck'
-                raise Rejected(UNKNOWN_TRUCK, f'unknown {what} {axle_id!r}')
-            axles[i] = j
-        vehicles = np.unique(self.vehicle_of[axles])
-        counts = np.bincount(self.vehicle_of[axles], minlength=len(self.names))
-        short = [self.names[v] for v in vehicles if counts[v] != self.n_axles_of[v]]
-        if short:
-            raise Rejected(MALFORMED, f'not all axles of {", ".join(short)}')
-        if len(self._cache) > 256:
-            self._cache.clear()
-        self._cache[key] = AxleGroup(vehicles, axles)
-        return self._cache[key]
 
 
 # --- CDR on the wire (vbi_twin.cdr) ------------------------------------------------------------
@@ -346,40 +255,3 @@ def check_joint_state(msg: Any, need: Tuple[str, ...]) -> None:
         total = float(values.sum()) if isinstance(values, np.ndarray) else sum(values)
         if not math.isfinite(total):  # NaN and inf propagate through the sum
             raise Rejected(NON_FINITE, f'{fname} holds NaN or inf')
-
-
-def decode_axle_state(reader: Any, raw: bytes, dt: float, index: Any) -> Tuple[Any, int, Any]:
-    """
-    Decode and check one ``/vbi/axles`` message.
-
-    Parameters
-    ----------
-    reader : object
-        The node's JointState wire decoder (``decode(raw)``).
-    raw : bytes
-        CDR bytes of the message.
-    dt : float
-        Time step (s), to turn the stamp into a step index.
-    index : object
-        The node's axle index (``group(names)``).
-
-    Returns
-    -------
-    (msg, k, group) : tuple
-        The message, its step index and the axle group of its names.
-
-    Raises
-    ------
-    Rejected
-        For a malformed message, a bad stamp, an unknown axle or non-positive static loads at
-        registration (step 0).
-
-    """
-    msg = reader.decode(raw)
-    check_joint_state(msg, ('position', 'velocity', 'effort'))
-    k = stamp_step(msg, dt)
-    group = index.group(msg.name)
-    if k == 0 and np.any(msg.effort <= 0.0):
-        raise Rejected(NEGATIVE_LOAD, f'static axle loads {np.asarray(msg.effort).tolist()} N '
-                                      'at registration (must be > 0)')
-    return msg, k, group
