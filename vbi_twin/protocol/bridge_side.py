@@ -32,7 +32,6 @@ The methods take ``now`` (wall s, one monotonic clock) and return the actions fo
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Dict, Iterable, List, Optional, Tuple
 
 import numpy as np
@@ -40,6 +39,9 @@ import numpy as np
 from vbi_twin.core.engagement import engaged_vehicles
 from vbi_twin.core.errors import ConfigError
 from vbi_twin.protocol.blocks import AxleBlock, AxleIndex, Rejected
+from vbi_twin.protocol.bridge_io import (  # noqa: F401 - the machine's inputs and outputs
+    Dropped, Limits, Outputs, Registered, Rejection, RunReport, SendSurface, StateChanged,
+    Waiting)
 from vbi_twin.topics import DROPPED_TRUCK, OUT_OF_ORDER, REJECT_REASONS, RUN_STATES
 
 REGISTERING, RUNNING, FINISHED, FAILED = RUN_STATES
@@ -48,92 +50,7 @@ REGISTERING, RUNNING, FINISHED, FAILED = RUN_STATES
 REPAIR_S = 10.0
 
 
-@dataclass(frozen=True)
-class Limits:
-    """Wall-clock limits (s) and pacing of the exchange (``rate`` 0: lockstep)."""
-
-    truck_timeout: float = 2.0
-    truck_wait_limit: float = 60.0
-    start_timeout: float = 60.0
-    rate: float = 0.0
-
-    def __post_init__(self) -> None:
-        """Check that the limits are positive and the rate not negative."""
-        for name in ('truck_timeout', 'truck_wait_limit', 'start_timeout'):
-            if not getattr(self, name) > 0.0:
-                raise ConfigError(name, getattr(self, name), 'a number of seconds > 0')
-        if not self.rate >= 0.0:
-            raise ConfigError('rate', self.rate, 'a number >= 0 (0: lockstep)')
-
-
-@dataclass(frozen=True)
-class SendSurface:
-    """Send the surfaces ``surf`` (K, n, 4) of steps ``k0 ..`` under fleet axles ``axles``."""
-
-    k0: int
-    axles: np.ndarray
-    surf: np.ndarray
-
-
-@dataclass(frozen=True)
-class Outputs:
-    """Steps ``k0 ..`` reached: ``us``, ``vs`` (R, n_free); ``xs``, ``fs`` (R, n_axles)."""
-
-    k0: int
-    us: np.ndarray
-    vs: np.ndarray
-    xs: np.ndarray
-    fs: np.ndarray
-
-
-@dataclass(frozen=True)
-class Dropped:
-    """A truck left the model: ``last_step`` is the last step whose forces were applied."""
-
-    vehicle: str
-    last_step: int
-    step: int
-    reason: str
-    text: str
-
-
-@dataclass(frozen=True)
-class StateChanged:
-    """The run is now ``state`` (one of :data:`RUN_STATES`) at ``step``; why it failed."""
-
-    state: str
-    step: int
-    reason: str = ''
-
-
-@dataclass(frozen=True)
-class Rejection:
-    """A message was rejected; ``total``: rejections so far."""
-
-    reason: str
-    detail: str
-    total: int
-
-
-@dataclass(frozen=True)
-class Waiting:
-    """A truck is silent but reported alive: it is waited for (once per block)."""
-
-    vehicle: str
-    step: int
-    silent_s: float
-
-
-@dataclass(frozen=True)
-class Registered:
-    """Trucks registered with these static axle loads (N); the configuration has ``expected``."""
-
-    vehicles: Tuple[str, ...]
-    loads: np.ndarray
-    expected: np.ndarray
-
-
-class BridgeProtocol:
+class BridgeProtocol(RunReport):
     """
     The bridge's side of the exchange (see the module docstring).
 
@@ -468,39 +385,3 @@ class BridgeProtocol:
     def _fail(self, reason: str, out: list) -> None:
         self.state, self.failure = FAILED, reason
         out.append(StateChanged(FAILED, self.b, reason))
-
-    # --- reporting -----------------------------------------------------------------------------
-    def status(self) -> Dict[str, object]:
-        """Values of the run's status: ``state``, ``step``, ``steps_total``, drops, rejections."""
-        values: Dict[str, object] = {'state': self.state, 'step': self.b,
-                                     'steps_total': self.n_steps}
-        for v, last in self.dropped.items():
-            values[f'dropped/{self.names[v]}'] = last
-        for reason, count in self.rejected.items():
-            values[f'rejected/{reason}'] = count
-        return values
-
-    def wall_s(self, now: float) -> float:
-        """Wall s from the start to the end of the run (or to ``now``)."""
-        if self.t0 is None:
-            return 0.0
-        return (self.t_end if self.t_end is not None else now) - self.t0
-
-    def round_trips_ms(self) -> np.ndarray:
-        """Round trips (ms) of the exchanges made: surface out to the last state in."""
-        rt = self.round_trip[1:self.b + 1]
-        return rt[np.isfinite(rt)] * 1e3
-
-    def lags_ms(self, exchange_ends: bool = False) -> np.ndarray:
-        """Realtime: lag (ms) behind the wall clock of every step (or of each block's last)."""
-        if exchange_ends:
-            ends = np.unique(np.minimum(np.arange(self.K, self.b + self.K, self.K), self.b))
-            lag = self.lag[ends] if self.b else np.zeros(0)
-        else:
-            lag = self.lag[:self.b + 1]
-        return lag[np.isfinite(lag)] * 1e3
-
-    def drops(self) -> List[dict]:
-        """Return the dropped trucks: name, last step whose forces were applied, reason."""
-        return [{'truck': self.names[v], 'last_step': last, 'reason': self.drop_reason[v]}
-                for v, last in self.dropped.items()]

@@ -1,0 +1,103 @@
+"""
+What the bridge node publishes of the steps it has taken (none of it is part of the exchange).
+
+``/vbi/steps`` (the monitor's input, :mod:`vbi_twin.nodes.step_block`), ``/clock``,
+``/vbi/midspan`` (only while read), the deflected shapes ``/vbi/shape/<structure>`` and the
+surface slope under the axles ``/vbi/surface/slope`` every ``shape_period``.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Dict, List, Tuple
+
+import numpy as np
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from vbi_twin.core.responses import midspan_operators
+from vbi_twin.nodes import messages as m
+from vbi_twin.nodes import step_block as sb
+from vbi_twin.protocol.bridge_io import Outputs
+
+
+class StepOutputs:
+    """
+    The publishers of the step outputs and what they need of the model.
+
+    Parameters
+    ----------
+    node : rclpy Node
+        The bridge node (its publishers are made here).
+    model : Model
+        The model stepped.
+    settings : dict
+        The node's ``shape_period``, ``clock_period`` and ``steps_period`` (sim s).
+
+    """
+
+    def __init__(self, node: Any, model: Any, settings: Dict[str, Any]) -> None:
+        self.log = node.get_logger()
+        self.dt, self.n_steps = model.dt, model.n_steps
+        ops = midspan_operators(model)
+        self.rows_w, self.rows_m = ops.w, ops.moment
+        self.cols = np.array([sb.midspan_column(n) - 1 for n in ops.names], dtype=np.int64)
+        self.lay_mid = m.JointStateLayout(list(ops.names))
+        self.shapes = _shape_index(model)
+        period = settings['clock_period']
+        self.clock_every = max(1, int(round(period / self.dt))) if period > 0 else 0
+        self.shape_every = max(1, int(round(settings['shape_period'] / self.dt)))
+        self.block = sb.StepBlockWriter(model.fleet.n_axles,
+                                        int(round(settings['steps_period'] / self.dt)))
+        self.slope: Tuple[int, List[str], np.ndarray] = (-1, [], np.zeros(0))
+        self.pub_slope = node.create_publisher(JointState, m.SURFACE_SLOPE, m.SLOW_QOS)
+        self.pub_mid = node.create_publisher(JointState, m.MIDSPAN, m.STEP_QOS)
+        self.pub_steps = node.create_publisher(Float64MultiArray, m.STEPS, m.STEP_QOS)
+        self.pub_clock = node.create_publisher(Clock, m.CLOCK, m.CLOCK_QOS)
+        self.pub_shape = {name: node.create_publisher(m.PolygonStamped, m.shape_topic(name),
+                                                      m.SLOW_QOS) for name in self.shapes}
+
+    def publish(self, a: Outputs) -> None:
+        """Publish the steps ``a.k0 ..`` reached."""
+        us, k0, log = a.us, a.k0, self.log
+        w, wdot, mom = us @ self.rows_w.T, a.vs @ self.rows_w.T, us @ self.rows_m.T
+        mid = np.full((us.shape[0], sb.X0 - 1), np.nan)
+        mid[:, self.cols], mid[:, self.cols + 1], mid[:, self.cols + 2] = w, wdot, mom
+        for msg in self.block.add_rows(k0, mid, a.xs, a.fs):
+            m.publish(self.pub_steps, msg, log)
+        if k0 + us.shape[0] - 1 >= self.n_steps:
+            self.send_block()
+        with_mid = self.pub_mid.get_subscription_count() > 0
+        slope_k, slope_names, slope = self.slope
+        for i in range(us.shape[0]):
+            k = k0 + i
+            if k % self.clock_every == 0 if self.clock_every else i == us.shape[0] - 1:
+                m.publish(self.pub_clock, m.clock_bytes(k, self.dt), log)
+            if with_mid:
+                m.publish(self.pub_mid, self.lay_mid.encode(k, self.dt, w[i], wdot[i], mom[i]),
+                          log)
+            if k % self.shape_every == 0:
+                for name, (lay, dof) in self.shapes.items():
+                    self.pub_shape[name].publish(lay.encode(
+                        k, self.dt, np.where(dof >= 0, us[i][np.maximum(dof, 0)], 0.0)))
+                if len(slope) and slope_k > k:          # the surface of the step ahead
+                    self.pub_slope.publish(m.joint_state(m.step_stamp(slope_k, self.dt),
+                                                         slope_names, slope))
+
+    def send_block(self) -> None:
+        """Send the /vbi/steps rows not sent yet."""
+        msg = self.block.take()
+        if msg is not None:
+            m.publish(self.pub_steps, msg, self.log)
+
+
+def _shape_index(model: Any) -> Dict[str, Tuple[m.PolygonLayout, np.ndarray]]:
+    """Shape message layout (node x) and free-DOF index of w per node (-1: a support)."""
+    asm = model.structure.asm
+    out = {}
+    for i, spec in enumerate(asm.specs):
+        ne = int(asm.geo[i, 2])
+        x = np.linspace(spec.x0, spec.x0 + spec.length, ne + 1)
+        dof = np.concatenate([asm.edofs[i, :ne, 0], asm.edofs[i, ne - 1:ne, 2]])
+        out[spec.name] = (m.PolygonLayout(x), dof.astype(np.int64))
+    return out
