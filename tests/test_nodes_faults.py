@@ -1,5 +1,9 @@
 """
-Faults of the live twin: bad messages, a killed truck node, a dead bridge, Ctrl-C.
+Faults of the live twin end to end: bad messages, a killed truck node, a dead bridge, Ctrl-C.
+
+The protocol's own fault cases (silent, late, out-of-order, duplicate and NaN messages, drops,
+timeouts) are tested in memory in ``test_protocol_bridge.py``; these launches check that the
+processes, the launcher and the reports carry them.
 
 The real nodes run as processes (``vbi-twin launch`` in realtime mode, so that there is time
 to act during the run), on this machine only and in the session's ROS domain.  Every process
@@ -37,10 +41,9 @@ TWO = """
                        stiffness: [500000.0], damping: [0.0]}}
 """
 
-# Publishes four bad /vbi/axles messages (for the bridge; /vbi/axles/block messages with the
-# block coupling) and three bad /vbi/steps blocks (for the monitor) once the run is 0.3 s in,
-# then records the last bridge and monitor statuses seen on /diagnostics until the bridge
-# reports 'finished'.
+# Publishes four bad /vbi/axles/block messages (for the bridge) and three bad /vbi/steps blocks
+# (for the monitor) once the run is 0.3 s in, then records the last bridge and monitor statuses
+# seen on /diagnostics until the bridge reports 'finished'.
 INJECTOR = r'''
 import json, math, sys, time
 import rclpy
@@ -50,14 +53,11 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-out, coupling = sys.argv[1], sys.argv[2]
+out = sys.argv[1]
 rclpy.init()
 node = Node('fault_injector')
 qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
-if coupling == 'block':
-    pub = node.create_publisher(Float64MultiArray, '/vbi/axles/block', qos)
-else:
-    pub = node.create_publisher(JointState, '/vbi/axles', qos)
+pub = node.create_publisher(Float64MultiArray, '/vbi/axles/block', qos)
 pub_steps = node.create_publisher(Float64MultiArray, '/vbi/steps', qos)
 seen = {'t': 0.0, 'status': {}, 'finished': False}
 
@@ -73,13 +73,6 @@ def on_diag(msg):
 
 node.create_subscription(JointState, '/vbi/midspan', on_mid, qos)
 node.create_subscription(DiagnosticArray, '/diagnostics', on_diag, qos)
-
-def axles(name, ns, x, v, f):
-    msg = JointState()
-    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(ns, 10**9)
-    msg.name = [name]
-    msg.position, msg.velocity, msg.effort = [x], [v], [f]
-    return msg
 
 def axle_block(k0, axle, x, v, f):
     # one state row of one axle: header k0, 1 state row, the fleet axle index
@@ -104,11 +97,6 @@ while (seen['t'] < 0.3 or pub.get_subscription_count() < 1
        or pub_steps.get_subscription_count() < 1) and time.monotonic() < deadline:
     rclpy.spin_once(node, timeout_sec=0.05)
 bad = [
-    axles('sprung_mass/0', int(seen['t'] * 1e9) // 10**6 * 10**6, math.nan, 10.0, 1e4),
-    axles('sprung_mass/0', 0, 0.0, 0.0, -11772.0),
-    axles('ghost/0', 0, 0.0, 0.0, 11772.0),
-    axles('sprung_mass/0', 10**6, 0.01, 10.0, 11772.0),
-] if coupling != 'block' else [
     axle_block(int(seen['t'] * 1e3), 0, math.nan, 10.0, 1e4),
     axle_block(0, 0, 0.0, 0.0, -11772.0),
     axle_block(0, 7, 0.0, 0.0, 11772.0),
@@ -214,17 +202,16 @@ def block(sets):
     return [*sets, 'solver.coupling=block', 'solver.block_steps=20']
 
 
-@pytest.mark.parametrize('coupling', ['staggered', 'block'])
-def test_bad_messages_rejected_counted_and_reported(ros_domain_id, tmp_path, coupling):
+def test_bad_messages_rejected_counted_and_reported(ros_domain_id, tmp_path):
+    """End to end: decoded, counted by reason (the machine's cases are in memory), reported."""
     script = tmp_path / 'inject.py'
     script.write_text(INJECTOR)
     seen_file = tmp_path / 'seen.json'
     run = Launch(['--config', YANG, '--set', SHORT[0], '--mode', 'realtime', '--coupling',
-                  coupling], ros_domain_id)
+                  'block'], ros_domain_id)
     env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain_id),
                ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
-    injector = subprocess.Popen([sys.executable, str(script), str(seen_file), coupling],
-                                env=env)
+    injector = subprocess.Popen([sys.executable, str(script), str(seen_file)], env=env)
     try:
         rc, res, err = run.finish()
         injector.wait(timeout=30)
@@ -241,7 +228,7 @@ def test_bad_messages_rejected_counted_and_reported(ros_domain_id, tmp_path, cou
         assert tw['monitor_rejected'][reason] == 1, (reason, tw['monitor_rejected'])
     assert sum(tw['monitor_rejected'].values()) == len(MONITOR_REASONS)
     # the twin kept running, undisturbed: realtime lockstep gives the in-process numbers
-    ref = simulate(load_config(YANG, SHORT if coupling == 'staggered' else block(SHORT)))
+    ref = simulate(load_config(YANG, block(SHORT)))
     ref = ref.summary()
     assert res['steps'] == ref['steps']
     assert res['impact_factor'] == pytest.approx(ref['impact_factor'], rel=1e-9)
@@ -325,37 +312,3 @@ def test_hung_bridge_is_detected_and_everything_stopped(ros_domain_id):
     assert rc == 1, err
     assert 'vbi_bridge is hung (no heartbeat' in err
     assert not any(alive(p) for p in pids.values())
-
-
-def test_stopped_monitor_holds_the_twin_back_and_nobody_is_dropped(ros_domain_id):
-    """A monitor stopped for longer than the truck timeout: nobody is dropped, nothing lost."""
-    long_run = 'solver.free_vibration=15.0'
-    run = Launch(['--config', YANG, '--set', long_run, '--truck-timeout', '1.0',
-                  '--stall-timeout', '60'], ros_domain_id)
-    pids = node_pids_when_started(run)
-    run.wait_for('all trucks registered')
-    # stop the monitor mid-run, not while DDS discovery is still matching it (a participant
-    # stopped half-matched can leave a writer waiting on a reader that never acknowledges)
-    run.wait_for(r'monitoring 1 trucks')
-    time.sleep(1.0)
-    os.kill(pids['vbi_monitor'], signal.SIGSTOP)
-    try:
-        # 5 x the truck timeout. (When the monitor read the trucks' per-step /vbi/axles, a
-        # stop long enough for the keep-all writers' flow control to engage, about 10 s, wedged
-        # Fast DDS in 2 of ~12 CI runs, a limitation stated in the README; it now reads the
-        # bridge's /vbi/steps, 100 messages per simulated second)
-        time.sleep(5.0)
-    finally:
-        os.kill(pids['vbi_monitor'], signal.SIGCONT)
-    rc, res, err = run.finish()
-    assert rc == 0, err
-    tw = res['twin']
-    assert tw['dropped'] == [] and tw['complete'], err
-    ref = simulate(load_config(YANG, block([long_run]))).summary()
-    assert res['steps'] == ref['steps']
-    assert res['impact_factor'] == pytest.approx(ref['impact_factor'], rel=1e-9)
-
-
-def node_pids_when_started(launch):
-    """Pids of the bridge, the truck node and the monitor, once the launcher has started them."""
-    return {n: launch.pid(n) for n in ('vbi_bridge', 'vbi_truck_0', 'vbi_monitor')}

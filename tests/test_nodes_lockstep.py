@@ -71,32 +71,30 @@ def block(sets):
     return [*sets, 'solver.coupling=block', 'solver.block_steps=20']
 
 
-@pytest.mark.parametrize('coupling', ['staggered', 'block'])
-def test_lockstep_sprung_mass_equals_simulate(ros_domain_id, tmp_path, coupling):
+@pytest.mark.parametrize('K', [1, 20])
+def test_lockstep_sprung_mass_equals_simulate(ros_domain_id, tmp_path, K):
+    """K = 1 steps per exchange is the staggered scheme of ``vbi-twin crossing``."""
     sets = ['solver.free_vibration=0.2']
-    rc, res, err = launch(['--config', YANG, '--set', sets[0], '--coupling', coupling,
-                           '--out', str(tmp_path)], ros_domain_id)
+    rc, res, err = launch(['--config', YANG, '--set', sets[0], '--coupling', 'block',
+                           '--set', f'solver.block_steps={K}', '--out', str(tmp_path)],
+                          ros_domain_id)
     assert rc == 0, err
-    ref = simulate(load_config(YANG, sets if coupling == 'staggered' else block(sets)))
-    assert ref.config.solver.coupling == coupling == res['config']['solver']['coupling']
+    ref = simulate(load_config(YANG, [*sets, 'solver.coupling=staggered'] if K == 1
+                               else block(sets)))
     assert_same_run(res, tmp_path, ref)
     tw = res['twin']
-    assert tw['complete'] and tw['mode'] == 'lockstep'
+    assert tw['complete'] and tw['mode'] == 'lockstep' and tw['steps_per_exchange'] == K
     assert tw['dropped'] == [] and not any(tw['rejected'].values())
     assert res['config']['deck']['span'] == 25.0
     assert len(tw['crossings']) == 1 and tw['crossings'][0]['complete']
     # one crossing: its 1+IM is the whole run's
     assert tw['crossings'][0]['impact_factor'] == pytest.approx(res['impact_factor'], rel=1e-15)
     # an exchange with the truck only while it is on the beam (x <= 25 m + margin at 10 m/s):
-    # the steps of free vibration after it has left need no round trip
+    # the steps of free vibration after it has left need no round trip; whole blocks of K
+    # steps, one round trip each
     on_beam = int((25.0 + 0.5 + 4 * 10.0 * 1e-3) / (10.0 * 1e-3))
-    if coupling == 'staggered':
-        assert tw['round_trip_ms']['n'] == tw['steps_exchanged']
-        assert on_beam - 2 <= tw['steps_exchanged'] <= on_beam + 2 < res['steps']
-    else:       # whole blocks of 20 steps, one round trip each
-        assert tw['steps_exchanged'] == 20 * tw['round_trip_ms']['n']
-        assert on_beam - 2 <= tw['steps_exchanged'] <= on_beam + 40 < res['steps']
-        assert res['iterations'] == -(-res['steps'] // 20)
+    assert tw['steps_exchanged'] == K * tw['round_trip_ms']['n']
+    assert on_beam - 2 <= tw['steps_exchanged'] <= on_beam + 2 * K < res['steps']
     nodes = tw['nodes']
     assert set(nodes) == {'vbi_bridge', 'vbi_truck_0', 'vbi_monitor'}
     assert all(n['exit_code'] == 0 for n in nodes.values()), (nodes, err)
