@@ -293,6 +293,10 @@ def warm_up(model: Model, steps: int = 2) -> float:
     for _ in range(steps):
         cs.step()
         xs.append(cs.x)
+    # the block exchange's kernels (the nodes' only protocol)
+    x = np.array(xs[1:])
+    surfs = cs.bridge.predict_surfaces(x, np.zeros_like(x), xs[0], cs.f)
+    cs.bridge.step_block(x, cs.fleet.step_block(surfs))
     cs.bridge.displacement_at(float(cs.bridge.sm.span('deck')[0]))
     quasi_static(model, np.array(xs))
     return time.perf_counter() - t0

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import sys
 import time
-from typing import Dict, List, Optional
+from typing import Any, Callable, Dict, List, Optional
 
 import numpy as np
 from sensor_msgs.msg import JointState
@@ -78,8 +78,7 @@ class BridgeNode(TwinNode):
             raise ConfigError('solver.coupling', coupling, "'staggered' or 'block' for the nodes "
                               '(run the iterated scheme in-process)')
         self.K = self.cfg.solver.block_steps if coupling == 'block' else 1
-        model = build_model(self.cfg)
-        self.model = model
+        self.model = model = build_model(self.cfg)
         self.warm_up(model)
         self.dt, self.n_steps = model.dt, model.n_steps
         limits = bs.Limits(s['truck_timeout'], s['truck_wait_limit'], s['start_timeout'],
@@ -89,7 +88,6 @@ class BridgeNode(TwinNode):
         self.ids, self.names = self.index.ids, list(model.fleet.names)
         self._groups: Dict[bytes, m.AxleGroup] = {}
         self._surface_layouts: Dict[bytes, m.JointStateLayout] = {}
-
         self.pub_surface_block = self.create_publisher(Float64MultiArray, m.SURFACE_BLOCK,
                                                        m.EXCHANGE_QOS)
         self.pub_surface = self.create_publisher(JointState, m.SURFACE, m.EXCHANGE_QOS)
@@ -116,16 +114,14 @@ class BridgeNode(TwinNode):
         try:
             blk = eb.decode_axles(msg, self.index, self.n_steps, self._groups)
         except m.Rejected as err:
-            self._act(self.proto.on_rejected(err))
+            self._act(self.proto.on_rejected, err)
             return
-        self._act(self.proto.on_axles(blk, time.perf_counter()))
+        self._act(self.proto.on_axles, blk)
 
     def _on_truck_status(self, st: m.DiagnosticStatus) -> None:
         values = m.status_values(st)
-        try:
-            step = int(values.get('step', -1))
-        except ValueError:
-            step = -1
+        step = values.get('step', '')
+        step = int(step) if step.lstrip('-').isdigit() else -1
         self.proto.on_liveness(values.get('vehicles', '').split(','), step, time.perf_counter())
 
     def while_waiting(self, text: str) -> None:
@@ -142,7 +138,7 @@ class BridgeNode(TwinNode):
     def _poll(self) -> None:
         if self.proto.state == bs.REGISTERING:
             self.proto.readers_ready = self._readers_ready()
-        self._act(self.proto.poll(time.perf_counter()))
+        self._act(self.proto.poll)
 
     def deadline(self) -> Optional[float]:
         """Realtime mode: the wall time the next block is due at, once its forces are in."""
@@ -150,10 +146,18 @@ class BridgeNode(TwinNode):
 
     def on_deadline(self) -> None:
         """Take the block that is due."""
-        self._act(self.proto.poll(time.perf_counter()))
+        self._act(self.proto.poll)
 
     # --- out: what the machine says ---
-    def _act(self, actions: list) -> None:
+    def _act(self, step: Callable[..., list], *args: Any) -> None:
+        """Call the machine with ``args`` and the wall clock; carry out what it returns."""
+        t = time.perf_counter()
+        self._carry_out(step(*args, t))
+        done = time.perf_counter()
+        if done - t > 0.2:      # the bridge's own work (a kernel loaded on first use, a slow
+            self.proto.held_back(done)      # reader): no truck could be heard meanwhile
+
+    def _carry_out(self, actions: list) -> None:
         log = self.get_logger()
         for a in actions:
             if isinstance(a, bs.SendSurface):
@@ -170,7 +174,7 @@ class BridgeNode(TwinNode):
                 log.warning(a.text)
                 self._publish_status()
             elif isinstance(a, bs.Waiting):
-                log.info(f'truck {a.vehicle!r} sent nothing for step {a.step} for '
+                log.info(f'truck {a.vehicle!r} sent no {a.what} for step {a.step} for '
                          f'{a.silent_s:.1f} s but its node is alive: waiting')
             elif isinstance(a, bs.Registered):
                 self._registered(a)
@@ -178,9 +182,9 @@ class BridgeNode(TwinNode):
                 self._state_changed(a)
 
     def _registered(self, a: bs.Registered) -> None:
-        trucks = ', '.join(a.vehicles)
-        ref, slot = a.expected, [bool(SLOT_NAME.fullmatch(v)) for v in a.vehicles]
-        if not any(slot) and np.any(np.abs(a.loads - ref) > 1e-6 * np.abs(ref)):
+        trucks, ref = ', '.join(a.vehicles), a.expected
+        slots = any(SLOT_NAME.fullmatch(v) for v in a.vehicles)    # loads change with the vehicle
+        if not slots and np.any(np.abs(a.loads - ref) > 1e-6 * np.abs(ref)):
             self.get_logger().warning(
                 f'trucks {trucks} registered static axle loads {a.loads.tolist()} N, the '
                 f'configuration has {ref.tolist()} N (the monitor uses the configuration)')

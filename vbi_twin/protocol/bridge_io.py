@@ -88,6 +88,7 @@ class Waiting:
     """A truck is silent but reported alive: it is waited for (once per block)."""
 
     vehicle: str
+    what: str
     step: int
     silent_s: float
 

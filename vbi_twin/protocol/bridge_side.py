@@ -172,7 +172,7 @@ class BridgeProtocol(RunReport):
         self._advance(now, out)
         return out
 
-    def on_rejected(self, err: Rejected) -> list:
+    def on_rejected(self, err: Rejected, now: Optional[float] = None) -> list:
         """Count a message rejected (here or by its decoder); return the :class:`Rejection`."""
         self.rejected[err.reason] += 1
         return [Rejection(err.reason, err.detail, sum(self.rejected.values()))]
@@ -364,7 +364,7 @@ class BridgeProtocol(RunReport):
             elif self._waited.get(v) != e:
                 self._waited[v] = e
                 self.waits += 1
-                out.append(Waiting(self.names[v], e, silent))
+                out.append(Waiting(self.names[v], what, e, silent))
         if self.state == RUNNING and not self.n_active:
             self._fail(f'every truck was dropped by step {self.b}', out)
 
