@@ -351,3 +351,43 @@ def test_a_signal_stops_a_running_node_quietly(tmp_path, ros_domain_id, capfd, s
     err = capfd.readouterr().err
     assert 'Traceback' not in err and 'ERROR' not in err and 'Failed' not in err, err
     assert signal.getsignal(sig) is not None          # the handlers were put back
+
+
+def test_bridge_node_wires_the_exchange_and_reports_its_state(twin_node):
+    """Decode -> protocol machine -> publish, in memory: registration, a surface, the status."""
+    from std_msgs.msg import Float64MultiArray
+    from vbi_twin.core.stepper import FleetStepper
+    from vbi_twin.nodes import exchange_block as eb
+    cfg = VbiConfig()
+    bridge = twin_node('bridge_node', BRIDGE, cfg, start_timeout=0.5)
+    for name in ('pub_status', 'pub_surface_block'):
+        setattr(bridge, name, _Capture())
+    model = bridge.model
+    bridge._publish_status()                # (what the diagnostics timer does)
+    states = [{kv.key: kv.value for kv in st.values} for st in bridge.pub_status.sent]
+    assert states[-1]['state'] == 'registering'
+    # a registration: the state at t = 0 and the kinematics of the first block
+    fleet = FleetStepper(model.fleet, model.structure.nm, model.profile)
+    K, n = bridge.K, model.fleet.n_axles
+    x = np.array([fleet.kinematics(k * model.dt)[0] for k in range(K + 1)])
+    xd = np.array([fleet.kinematics(k * model.dt)[1] for k in range(K + 1)])
+    f = np.full((K + 1, n), np.nan)
+    f[0] = model.fleet.static_loads
+    bridge._on_axles_block(eb.encode_axles(0, np.arange(n), x, xd, f, 1))
+    bridge._on_axles_block(Float64MultiArray(data=[1.0, 2.0]))        # malformed: counted
+    bridge._poll()
+    states = [{kv.key: kv.value for kv in st.values} for st in bridge.pub_status.sent]
+    seq = [s['state'] for s in states]
+    assert seq[0] == 'registering' and seq[-1] == 'running'     # on the change and the rejection
+    assert states[-1]['rejected/malformed'] == '1' and states[-1]['steps_total'] == str(
+        model.n_steps)
+    sent = bridge.pub_surface_block.sent
+    if sent:        # the truck starts near the corridor: the first block's surfaces go out
+        blk = eb.decode_surface(sent[0])
+        assert blk.k0 == 1 and blk.surf.shape == (K, n, 3)
+    # then the truck goes silent: dropped, and with no truck left the run fails
+    time.sleep(2.2)
+    bridge._poll()
+    states = [{kv.key: kv.value for kv in st.values} for st in bridge.pub_status.sent]
+    assert states[-1]['state'] == 'failed' and states[-1][f'dropped/{model.fleet.names[0]}'] == '0'
+    assert bridge.done and bridge.exit_code == 1
