@@ -67,6 +67,7 @@ class Truck:
         self.n, self.K, self.dt, self.index = model.n_steps, K, model.dt, index
         self.proto = None
         self.k = 0
+        self.groups = {}
 
     registered = False
 
@@ -86,7 +87,7 @@ class Truck:
         self.plan = (e + 1, px, pv)
         rows = np.stack([np.concatenate([xs, self.plan[1]]), np.concatenate([xds, self.plan[2]]),
                          np.concatenate([fs, np.full((nxt, len(self.axles)), np.nan)])], axis=2)
-        return message(k0, xs.shape[0], self.axles, rows, self.index)
+        return message(k0, xs.shape[0], self.axles, rows, self.index, self.groups)
 
     def engaged(self):
         _, x, xd = self.plan
@@ -112,10 +113,10 @@ class Truck:
         return self._send(k0, xs, xds, fs)
 
 
-def message(k0, ks, axles, rows, index):
+def message(k0, ks, axles, rows, index, groups=None):
     """Check an axle block as the bridge's decoder does (a :class:`Rejected` if bad)."""
     return axle_block(np.array([k0, ks]), np.asarray(axles), np.asarray(rows, dtype=float),
-                      index)
+                      index, groups=groups)
 
 
 class Run:
