@@ -23,7 +23,9 @@ The bridge waits for every truck at each block.  A truck that makes no progress 
 ``truck_timeout`` wall s and has not reported itself alive for as long is dropped (its axles
 leave the model); one that reports itself alive is waited for up to ``truck_wait_limit``; one
 whose report says it has sent what is missing (a sample being repaired) up to
-:data:`REPAIR_S`.  In realtime mode step ``e`` is taken at ``t0 + e dt / rate``.
+:data:`REPAIR_S`.  A truck not registered within ``start_timeout`` is dropped; with no truck
+registered, or every truck dropped, the run fails.  In realtime mode the block ending at step
+``e`` is taken at ``t0 + e dt / rate``.
 
 The methods take ``now`` (wall s, one monotonic clock) and return the actions for the node
 (:class:`SendSurface`, :class:`Outputs`, :class:`Dropped`, :class:`StateChanged`,
