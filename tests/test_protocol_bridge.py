@@ -431,3 +431,15 @@ def test_realtime_takes_each_block_when_it_is_due(tmp_path):
     assert proto.lags_ms()[1:] == pytest.approx(
         1e3 * (run.now - np.arange(1, 21) * model.dt / 0.5))
     assert proto.lags_ms(exchange_ends=True) == pytest.approx([0.1], abs=1e-6)
+
+
+def test_the_protocol_needs_no_ros():
+    """The protocol package imports neither rclpy, nor message types, nor the nodes."""
+    import ast
+    ros = ('rclpy', 'std_msgs', 'sensor_msgs', 'diagnostic_msgs', 'builtin_interfaces',
+           'vbi_twin.nodes')
+    for path in (ROOT / 'vbi_twin' / 'protocol').glob('*.py'):
+        for node in ast.walk(ast.parse(path.read_text())):
+            names = ([a.name for a in node.names] if isinstance(node, ast.Import)
+                     else [node.module or ''] if isinstance(node, ast.ImportFrom) else [])
+            assert not any(n.startswith(ros) for n in names), (path.name, names)
