@@ -348,7 +348,8 @@ def test_traffic_on_one_step_blocks_equals_the_stream():
     slots, br = run_slots(model, vehicles, 1)
     assert slots.counters()['admitted'] == 2
     base = load_config(CASE)
-    ref = list(TrafficStream(replace(base, solver=replace(base.solver, duration=1.5)),
+    ref = list(TrafficStream(replace(base, solver=replace(base.solver, duration=1.5,
+                                                          coupling='staggered')),
                              iter(vehicles), engine='step', t_end=1.5))
     assert ref
     w = np.array(br.w)
