@@ -49,10 +49,8 @@ def test_feed_file_crossings_equal_the_in_process_stream(ros_domain_id, tmp_path
     # two bad lines: a missing load, and a time before the previous record
     feed = small_feed(tmp_path / 'feed.csv', 4, ['30.0,1,90.0,9,,5.0', '1.0,1,90.0,5,40;60,4.5'])
     out_csv = tmp_path / 'crossings.csv'
-    # K = 1 (the staggered scheme) on the block exchange
-    rc, res, err = launch(['--traffic', str(feed), '--crossings', str(out_csv), '--set',
-                           'solver.coupling=block', '--set', 'solver.block_steps=1'],
-                          ros_domain_id)
+    # the default coupling on both sides: blocks of solver.block_steps = 20 steps
+    rc, res, err = launch(['--traffic', str(feed), '--crossings', str(out_csv)], ros_domain_id)
     assert rc == 0, err[-3000:]
     tw = res['twin']
     ref = list(TrafficStream(load_config(CASE),
