@@ -27,7 +27,7 @@ import numpy as np
 
 from vbi_twin.core import kernels
 from vbi_twin.core.config import SolverConfig
-from vbi_twin.core.jit import kernel
+from vbi_twin.core.kernels.coupled_loops import _record
 from vbi_twin.core.model import Model, StructuralModel
 from vbi_twin.core.profiles import ProfileArrays
 from vbi_twin.core.vehicles import Fleet
@@ -184,16 +184,6 @@ class Run:
     final: State
 
 
-@kernel
-def _record(rec_n, rec_d, rec_w, u, out):
-    """Write the probes' responses of the displacement ``u`` to ``out`` (as the loops do)."""
-    for p in range(rec_n.shape[0]):
-        acc = 0.0
-        for i in range(rec_n[p]):
-            acc += rec_w[p, i] * u[rec_d[p, i]]
-        out[p] = acc
-
-
 class _Keeper:
     """The snapshots of a run, taken at the due steps."""
 
@@ -218,6 +208,20 @@ class _Keeper:
 def block_steps(solver: SolverConfig) -> int:
     """Return the steps per exchange: ``solver.block_steps`` for the block coupling, else 1."""
     return int(solver.block_steps) if solver.coupling == 'block' else 1
+
+
+def kernel_args(structure: StructuralModel, profile: ProfileArrays, fleet: Fleet,
+                state: Tuple[np.ndarray, ...]) -> tuple:
+    """
+    The leading arguments of the coupled kernels, in their order.
+
+    Mesh and profile arrays, the structure's banded matrices and Newmark constants, the
+    fleet's axle arrays, then ``state = (u, v, a, z)`` (updated in place by the kernels).
+    """
+    sm, pa, asm = structure, profile, structure.asm
+    return (asm.geo, asm.edofs, pa.prof, pa.amp, pa.wn, pa.ph, pa.kinks, sm.m_kernel,
+            sm.c_kernel, sm.k_eff_kernel, sm.nm, np.ascontiguousarray(fleet.veh),
+            np.ascontiguousarray(fleet.kin)) + tuple(state)
 
 
 def run_coupled(structure: StructuralModel, profile: ProfileArrays, solver: SolverConfig,
@@ -254,10 +258,7 @@ def run_coupled(structure: StructuralModel, profile: ProfileArrays, solver: Solv
         iterations (staggered, iterated) or blocks (block).
 
     """
-    sm, pa, asm = structure, profile, structure.asm
-    common = (asm.geo, asm.edofs, pa.prof, pa.amp, pa.wn, pa.ph, pa.kinks, sm.m_kernel,
-              sm.c_kernel, sm.k_eff_kernel, sm.nm, np.ascontiguousarray(fleet.veh),
-              np.ascontiguousarray(fleet.kin)) + tuple(state)
+    common = kernel_args(structure, profile, fleet, state)
     if solver.coupling == 'block':
         done, exchanges = kernels.run_block_steps(*common, f_hold, k0, n, solver.block_steps,
                                                   *operators, *outs)
@@ -314,8 +315,7 @@ def drive(model: Model, solver: SolverConfig, state: State, probes: np.ndarray,
     kernels.kinematics(fleet.kin, k0 * solver.dt, out_x[0], xdot)
     out_f[0], out_z[0], out_s[0] = f_hold, z[:, 0], state.surf[:, 0]
     _record(rec_n, rec_d, rec_w, u, out_rec[0])
-    common = (asm.geo, asm.edofs, pa.prof, pa.amp, pa.wn, pa.ph, pa.kinks, sm.m_kernel,
-              sm.c_kernel, sm.k_eff_kernel, sm.nm, fleet.veh, fleet.kin, u, v, a, z)
+    common = kernel_args(sm, pa, fleet, (u, v, a, z))
     rec = (rec_n, rec_d, rec_w)
     keep = None
     if snapshot_every > 0 or len(snapshot_at):
