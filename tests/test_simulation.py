@@ -116,7 +116,8 @@ def test_stepper_reproduces_compiled_driver_and_iterated_scheme_agrees():
 
 
 def test_block_coupling_k1_is_staggered_and_stays_close_to_the_iterated_scheme():
-    cfg = dataclasses.replace(_case(free_vibration=0.3), slab=SlabConfig(length=4.0))
+    cfg = dataclasses.replace(_case(free_vibration=0.3, coupling='staggered'),
+                              slab=SlabConfig(length=4.0))
     stag = simulate(cfg)
     solver = cfg.solver
     one = simulate(dataclasses.replace(cfg, solver=dataclasses.replace(
