@@ -12,7 +12,7 @@ from vbi_twin import cli
 from vbi_twin.core.config import VbiConfig, with_overrides
 from vbi_twin.core.errors import ConfigError
 from vbi_twin.core.foundation import foundation_for, vesic_modulus, vlasov_constants
-from vbi_twin.io.config import from_params, load_config, to_params
+from vbi_twin.io.config_files import from_params, load_config, to_params
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config'
 

@@ -26,7 +26,7 @@ from vbi_twin import cli
 from vbi_twin.core.config import DeckConfig, VbiConfig
 from vbi_twin.core.errors import ConfigError
 from vbi_twin.core.model import build_model
-from vbi_twin.io.config import load_config
+from vbi_twin.io.config_files import load_config
 
 ROOT = Path(__file__).resolve().parents[1]
 CASE = str(ROOT / 'config' / 'la_son_tuy_loan.yaml')

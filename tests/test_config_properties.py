@@ -15,7 +15,7 @@ import yaml
 from vbi_twin.core.config import VbiConfig
 from vbi_twin.core.errors import ConfigError
 from vbi_twin.core.parameters import PARAMETERS, param_for
-from vbi_twin.io.config import from_params, load_config, to_params
+from vbi_twin.io.config_files import from_params, load_config, to_params
 from vbi_twin.io.params_yaml import load_yaml, to_number
 
 FLAT_KEYS = sorted(to_params(VbiConfig()))

@@ -8,7 +8,7 @@ from vbi_twin.core.engagement import corridor_extent, engaged_vehicles, MARGIN
 from vbi_twin.core.model import build_model
 from vbi_twin.core.simulate import simulate
 from vbi_twin.core.stepper import BridgeStepper
-from vbi_twin.io.config import load_config
+from vbi_twin.io.config_files import load_config
 
 CASE = Path(__file__).resolve().parents[1] / 'config' / 'la_son_tuy_loan.yaml'
 

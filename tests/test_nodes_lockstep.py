@@ -17,7 +17,7 @@ import pytest
 
 from vbi_twin.commands.launch import SUMMARY_KEYS
 from vbi_twin.core.simulate import simulate
-from vbi_twin.io.config import load_config
+from vbi_twin.io.config_files import load_config
 
 ROOT = Path(__file__).resolve().parents[1]
 YANG = str(ROOT / 'config' / 'yang2004.yaml')

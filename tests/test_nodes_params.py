@@ -21,7 +21,7 @@ import yaml
 from vbi_twin.commands.launch import (child_env, nested, plan_nodes, resolve_config,
                                       split_vehicles, traffic_config, write_params)
 from vbi_twin.core.config import VbiConfig
-from vbi_twin.io.config import load_config, to_params
+from vbi_twin.io.config_files import load_config, to_params
 from vbi_twin.nodes import messages as m
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -20,7 +20,7 @@ import pytest
 
 from vbi_twin.core.stream import TrafficStream
 from vbi_twin.core.traffic import vehicles_from_records
-from vbi_twin.io.config import load_config
+from vbi_twin.io.config_files import load_config
 from vbi_twin.io.traffic import read_feed
 
 ROOT = Path(__file__).resolve().parents[1]

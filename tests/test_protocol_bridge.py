@@ -17,7 +17,7 @@ from vbi_twin.core.responses import midspan_operators
 from vbi_twin.core.simulate import simulate
 from vbi_twin.core.stepper import BridgeStepper, FleetStepper
 from vbi_twin.core.vehicles import Fleet
-from vbi_twin.io.config import load_config
+from vbi_twin.io.config_files import load_config
 from vbi_twin.protocol import bridge_side as bs
 from vbi_twin.protocol.blocks import axle_block, AxleIndex, Rejected
 

@@ -20,7 +20,7 @@ from vbi_twin.core.model import build_model
 from vbi_twin.core.simulate import simulate
 from vbi_twin.core.slots import PARK, QUARANTINE, slot_vehicles, SlotFleet, SlotTable
 from vbi_twin.core.stepper import BridgeStepper
-from vbi_twin.io.config import load_config
+from vbi_twin.io.config_files import load_config
 from vbi_twin.protocol.truck_side import RUN_AHEAD_BATCH, TruckSide
 from vbi_twin.topics import MALFORMED, NON_FINITE, OUT_OF_ORDER
 

@@ -22,7 +22,7 @@ from vbi_twin import cli
 from vbi_twin.core.config import VbiConfig, with_overrides
 from vbi_twin.core.model import build_model
 from vbi_twin.core.simulate import simulate
-from vbi_twin.io.config import dump_yaml, to_dict
+from vbi_twin.io.config_files import dump_yaml, to_dict
 from vbi_twin.io.mcap_rosbag2 import (
     McapWriteError, Recording, Rosbag2McapWriter, cdr_encoder, recover)
 from vbi_twin.io.resimulate import CONFIG_KEY, METADATA_NAME, stored_config, write_twin_session

@@ -23,7 +23,7 @@ from vbi_twin import cli
 from vbi_twin.core.config import AxleConfig, VbiConfig, VehicleConfig, with_overrides
 from vbi_twin.core.model import build_model
 from vbi_twin.core.simulate import simulate
-from vbi_twin.io.config import dump_yaml
+from vbi_twin.io.config_files import dump_yaml
 from vbi_twin.io.mcap_rerun import write_session_mcap
 from vbi_twin.io.mcap_rosbag2 import Recording
 from vbi_twin.io.resimulate import CONFIG_KEY, recorded_vehicles, write_twin_session

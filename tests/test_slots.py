@@ -7,7 +7,7 @@ import pytest
 from vbi_twin.core.errors import ConfigError
 from vbi_twin.core.slots import plan_slots, QUARANTINE, slot_vehicles, SlotTable
 from vbi_twin.core.traffic import vehicles_from_records
-from vbi_twin.io.config import load_config
+from vbi_twin.io.config_files import load_config
 from vbi_twin.io.traffic import FeedStats, LiveCsvRecords, read_feed
 
 ROOT = Path(__file__).resolve().parents[1]

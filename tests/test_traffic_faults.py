@@ -121,7 +121,7 @@ def live_source():
     from vbi_twin.core.config import VbiConfig
     from vbi_twin.core.model import build_model
     from vbi_twin.core.slots import slot_vehicles
-    from vbi_twin.io.config import load_config
+    from vbi_twin.io.config_files import load_config
     from vbi_twin.nodes.traffic_source import TrafficSource
     base = load_config(str(ROOT / 'config' / 'yang2004.yaml'))
     cfg = VbiConfig(deck=base.deck, slab=base.slab, soil=base.soil, profile=base.profile,

@@ -28,7 +28,7 @@ from vbi_twin.core.drive import block_steps, run_coupled
 from vbi_twin.core.structures import band_to_dense
 from vbi_twin.core.traffic import record_to_vehicle, TrafficRecord, vehicles_from_records
 from vbi_twin.core.vehicles import build_fleet, Fleet
-from vbi_twin.io.config import load_config
+from vbi_twin.io.config_files import load_config
 from vbi_twin.io.traffic import read_csv
 
 YANG = Path(__file__).resolve().parents[1] / 'config' / 'yang2004.yaml'

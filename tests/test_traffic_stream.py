@@ -301,7 +301,7 @@ def test_cli_traffic_runs_the_block_coupling(tmp_path, capsys):
     assert cli.main(base + ['--set', 'solver.coupling=staggered']) == 0
     stagger = json.loads(capsys.readouterr().out)
     assert stagger['coupling'] == 'staggered' and stagger['block_steps'] == 1
-    from vbi_twin.io.config import load_config
+    from vbi_twin.io.config_files import load_config
     from vbi_twin.io.traffic import read_feed
     cfg = load_config(ROOT / 'config' / 'yang2004.yaml',
                       ['solver.free_vibration=0.2', 'slab.length=3.0', 'solver.coupling=block',

@@ -3,10 +3,10 @@ ROS parameters of the nodes: the twin's configuration and each node's own settin
 
 The configuration is declared from the same dataclasses as the core: a node reads every
 parameter under ``deck.``, ``slab.``, ``soil.``, ``profile.``, ``solver.`` and ``vehicles.``
-(the flat form of :func:`vbi_twin.io.config.to_params`, as a ROS 2 params file written by
-:func:`vbi_twin.io.config.dump_yaml` gives it), builds the validated
-:class:`~vbi_twin.core.config.VbiConfig` with :func:`~vbi_twin.io.config.from_params`, and then
-declares the parameters that were not given with their resolved values, so that the whole
+(the flat form of :func:`vbi_twin.io.config_files.to_params`, as a ROS 2 params file written by
+:func:`vbi_twin.io.config_files.dump_yaml` gives it), builds the validated
+:class:`~vbi_twin.core.config.VbiConfig` with :func:`~vbi_twin.io.config_files.from_params`, and
+then declares the parameters that were not given with their resolved values, so that the whole
 configuration is visible with ``ros2 param list``.
 
 Node settings (``mode``, ``truck_timeout``, ...) are declared from :class:`Setting` rows and
@@ -32,7 +32,7 @@ from rclpy.parameter import Parameter
 from vbi_twin.core.config import VbiConfig
 from vbi_twin.core.errors import ConfigError
 from vbi_twin.core.parameters import Param, param_for
-from vbi_twin.io.config import from_params, to_params
+from vbi_twin.io.config_files import from_params, to_params
 
 #: Parameter prefixes that belong to the twin's configuration.
 CONFIG_SECTIONS = ('deck', 'slab', 'soil', 'profile', 'solver', 'vehicles')

@@ -11,7 +11,7 @@ import yaml
 
 from vbi_twin.core.config import AxleConfig, VbiConfig, VehicleConfig
 from vbi_twin.core.errors import VbiError
-from vbi_twin.io.config import apply_overrides, from_dict, load_config, to_dict
+from vbi_twin.io.config_files import apply_overrides, from_dict, load_config, to_dict
 from vbi_twin.io.mcap_rosbag2 import Recording
 from vbi_twin.io.resimulate.recorded import (
     CONFIG_KEY, METADATA_NAME, POSITION_TOL, RecordedVehicle, ResimulateError)
@@ -21,7 +21,7 @@ _LOG = logging.getLogger(__name__)
 
 def config_from_text(text: str) -> VbiConfig:
     """
-    Parse a params-file YAML text (as :func:`~vbi_twin.io.config.dump_yaml` writes).
+    Parse a params-file YAML text (as :func:`~vbi_twin.io.config_files.dump_yaml` writes).
 
     Raises
     ------

@@ -12,7 +12,7 @@ from typing import Any, Dict, List, Optional, Sequence, Tuple, Union
 import numpy as np
 
 from vbi_twin.core.config import VbiConfig
-from vbi_twin.io.config import dump_yaml, to_dict
+from vbi_twin.io.config_files import dump_yaml, to_dict
 from vbi_twin.io.mcap_rosbag2 import Recording
 from vbi_twin.io.outputs import check_output
 from vbi_twin.io.resimulate.base_config import (
