@@ -235,7 +235,8 @@ def test_a_twin_session_holds_the_run_of_its_coupling_scheme(tmp_path):
     cfg = small(**{'solver.coupling': 'block', 'solver.block_steps': 20})
     model = build_model(cfg)
     res = simulate(cfg, model, snapshot_every=1)
-    staggered = simulate(small(), build_model(small()))
+    stag = small(**{'solver.coupling': 'staggered'})
+    staggered = simulate(stag, build_model(stag))
     assert np.max(np.abs(res.deck_mid - staggered.deck_mid)) > 1e-8
     path = tmp_path / 'block.mcap'
     write_twin_session(path, model, res)

@@ -129,7 +129,7 @@ def live_source():
     node = _Node()
     src = TrafficSource(node, build_model(cfg), {
         'traffic_start_gap': 5.0, 'traffic_file': '', 'traffic_format': 'auto',
-        'traffic_topic': '/vbi/traffic/records'})
+        'traffic_topic': '/vbi/traffic/records'}, 1, lambda: node.k)
     return node, src
 
 
