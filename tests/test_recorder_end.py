@@ -1,8 +1,9 @@
 """
 The recorder node's end of run, in memory, and how the launcher plans and supervises it.
 
-:class:`vbi_twin.nodes.run_end.RunEnd` is fed the node names on the graph, the bridge's state
-and the idle time, as the recorder's poll does; no ROS graph, no process.
+:class:`vbi_twin.nodes.run_end.RunEnd` is fed the bridge's status, the last step of the
+recorded ``/vbi/steps`` and the node names on the graph, as the recorder node does; no ROS
+graph, no process.
 """
 
 import argparse
@@ -14,85 +15,118 @@ from vbi_twin.commands import launch
 from vbi_twin.commands.launch import NodeSpec, plan_nodes, RECORDER, supervise
 from vbi_twin.commands.launch_result import collect_result
 from vbi_twin.core.config import VbiConfig
-from vbi_twin.nodes.run_end import COMPLETE, EndRule, RunEnd, TIMED_OUT
+from vbi_twin.nodes.run_end import COMPLETE, EndRule, RunEnd, status_step, TIMED_OUT
 
 TWIN = ['vbi_bridge', 'vbi_truck_0', 'vbi_truck_1', 'vbi_monitor', 'vbi_recorder']
+BRIDGE_ONLY = ['vbi_bridge', 'vbi_recorder']
 
 
 def test_nothing_ends_before_the_bridge_was_seen():
-    end = RunEnd(EndRule(settle_s=0.25, timeout_s=5.0))
+    end = RunEnd(EndRule(timeout_s=5.0))
     for now in (0.0, 10.0, 100.0):                  # a recorder started first: no timeout
-        assert end.update(now, ['vbi_recorder', 'other_node'], idle_s=now) is None
+        assert end.update(now, ['vbi_recorder', 'other_node']) is None
     assert end.t_over is None
 
 
-def test_the_recording_waits_for_every_node_then_settles():
-    end = RunEnd(EndRule(settle_s=0.25, timeout_s=30.0))
-    assert end.update(0.0, TWIN, 0.0) is None
-    end.bridge_state('running')
-    assert end.update(1.0, TWIN, 5.0) is None        # running, however idle
-    end.bridge_state('finished')
-    assert end.update(2.0, TWIN, 5.0) is None        # the trucks and the monitor are still here
-    assert end.update(2.1, ['vbi_bridge', 'vbi_monitor', 'vbi_recorder'], 5.0) is None
-    # the monitor left: the bridge said 'finished', so it may still be on the graph
-    assert end.update(2.2, ['vbi_bridge', 'vbi_recorder'], 0.1) is None   # still arriving
-    assert end.update(2.3, ['vbi_bridge', 'vbi_recorder'], 0.25) == COMPLETE
+def test_the_recording_closes_once_the_bridges_steps_are_in_with_the_bridge_still_there():
+    """No settle time and no wait for the bridge's departure: the steps count decides."""
+    end = RunEnd(EndRule(timeout_s=30.0))
+    assert end.update(0.0, TWIN) is None
+    end.bridge_status('running', 1000)
+    end.steps_recorded(1000)
+    assert end.update(1.0, BRIDGE_ONLY) is None       # running: not over, whatever is recorded
+    end.bridge_status('finished', 2894)
+    assert end.update(2.0, TWIN) is None              # the trucks and the monitor publish still
+    assert end.update(2.1, BRIDGE_ONLY) is None       # the last /vbi/steps block is not in
+    end.steps_recorded(2879)
+    assert end.update(2.15, BRIDGE_ONLY) is None
+    end.steps_recorded(2894)
+    assert end.update(2.2, BRIDGE_ONLY) == COMPLETE   # at once, the bridge still on the graph
+
+
+def test_the_steps_in_are_not_enough_while_a_truck_or_the_monitor_is_there():
+    end = RunEnd(EndRule(timeout_s=30.0))
+    end.update(0.0, TWIN)
+    end.bridge_status('finished', 50)
+    end.steps_recorded(50)
+    assert end.update(1.0, ['vbi_bridge', 'vbi_truck_1', 'vbi_recorder']) is None
+    assert end.update(1.1, ['vbi_bridge', 'vbi_monitor']) is None
+    assert end.update(1.2, ['vbi_recorder']) == COMPLETE
 
 
 def test_a_bridge_that_left_without_a_final_status_ends_the_run():
-    end = RunEnd(EndRule(settle_s=0.5, timeout_s=30.0))
-    assert end.update(0.0, TWIN, 0.0) is None
-    assert end.update(1.0, ['vbi_truck_0', 'vbi_monitor'], 1.0) is None
-    assert end.t_over == 1.0                         # over from the bridge's departure
-    assert end.update(1.5, ['vbi_recorder'], 0.4) is None
-    assert end.update(1.6, ['vbi_recorder'], 0.5) == COMPLETE
+    """Its departure says its readers acknowledged every sample: no steps count needed."""
+    end = RunEnd(EndRule(timeout_s=30.0))
+    assert end.update(0.0, TWIN) is None
+    assert end.update(1.0, ['vbi_truck_0', 'vbi_monitor']) is None
+    assert end.t_over == 1.0                          # over from the bridge's departure
+    assert end.update(1.5, ['vbi_recorder']) == COMPLETE
 
 
 def test_a_bridge_still_there_without_a_final_status_holds_the_recording():
-    end = RunEnd(EndRule(settle_s=0.1, timeout_s=30.0))
-    assert end.update(0.0, TWIN, 0.0) is None
-    assert end.update(1.0, ['vbi_bridge'], 10.0) is None       # nobody said the run is over
+    end = RunEnd(EndRule(timeout_s=30.0))
+    assert end.update(0.0, TWIN) is None
+    end.steps_recorded(5000)
+    assert end.update(1.0, ['vbi_bridge']) is None    # nobody said the run is over
 
 
-def test_the_monitors_periodic_status_cannot_hold_the_end_once_it_left():
-    """Messages every 0.15 s while the monitor is there; once it left, the end comes."""
-    end = RunEnd(EndRule(settle_s=0.3, timeout_s=30.0))
-    end.update(0.0, TWIN, 0.0)
-    end.bridge_state('finished')
-    now, verdict = 0.0, None
-    while now < 3.0 and verdict is None:             # the monitor stays 2 s, publishing
-        now += 0.05
-        left = now >= 2.0
-        idle = (now - 2.0) if left else now % 0.15
-        verdict = end.update(now, ['vbi_recorder'] if left else ['vbi_monitor'], idle)
-    assert verdict == COMPLETE and 2.3 - 1e-9 <= now <= 2.36
+def test_a_bridge_that_failed_before_any_step_is_waited_for_until_it_leaves():
+    end = RunEnd(EndRule(timeout_s=30.0))
+    end.update(0.0, TWIN)
+    end.bridge_status('failed', 0)                    # no /vbi/steps block was ever sent
+    assert end.update(1.0, BRIDGE_ONLY) is None
+    assert end.update(1.2, ['vbi_recorder']) == COMPLETE
+
+
+def test_a_final_status_without_a_step_waits_for_the_bridge_to_leave():
+    end = RunEnd(EndRule(timeout_s=30.0))
+    end.update(0.0, TWIN)
+    end.bridge_status('finished')
+    end.steps_recorded(10 ** 6)
+    assert end.update(1.0, BRIDGE_ONLY) is None
+    assert end.update(1.1, []) == COMPLETE
 
 
 def test_a_node_that_stays_times_the_recording_out():
-    end = RunEnd(EndRule(settle_s=0.1, timeout_s=5.0))
-    end.update(0.0, TWIN, 0.0)
-    end.bridge_state('failed')
-    assert end.update(1.0, ['vbi_truck_1'], 9.0) is None
-    assert end.update(5.99, ['vbi_truck_1'], 9.0) is None
-    assert end.update(6.0, ['vbi_truck_1'], 9.0) == TIMED_OUT
+    end = RunEnd(EndRule(timeout_s=5.0))
+    end.update(0.0, TWIN)
+    end.bridge_status('failed', 120)
+    end.steps_recorded(100)
+    assert end.update(1.0, ['vbi_truck_1', 'vbi_bridge']) is None
+    assert end.update(5.99, ['vbi_truck_1', 'vbi_bridge']) is None
+    assert end.update(6.0, ['vbi_truck_1', 'vbi_bridge']) == TIMED_OUT
     assert end.waiting_for(['vbi_truck_1', 'vbi_recorder', 'x']) == 'vbi_truck_1'
+    assert end.waiting_for(['vbi_bridge', 'vbi_truck_1']) == (
+        'vbi_bridge, vbi_truck_1, /vbi/steps up to step 120 (last recorded: 100)')
 
 
-def test_only_final_bridge_states_count():
+def test_only_final_bridge_states_count_and_the_first_one_stays():
     end = RunEnd()
-    for state in ('', 'running', 'waiting'):
-        end.bridge_state(state)
-    assert end.bridge_final == ''
-    end.bridge_state('failed')
-    end.bridge_state('finished')
-    assert end.bridge_final == 'failed'
+    for state in ('', 'registering', 'running', 'waiting'):
+        end.bridge_status(state, 7)
+    assert end.bridge_final == '' and end.final_step is None
+    end.bridge_status('failed', 10)
+    end.bridge_status('finished', 20)
+    assert (end.bridge_final, end.final_step) == ('failed', 10)
 
 
-@pytest.mark.parametrize('field', ['settle_s', 'timeout_s'])
-def test_end_rule_refuses_negative_or_nan_times(field):
+def test_the_steps_recorded_only_grow():
+    end = RunEnd()
+    end.steps_recorded(40)
+    end.steps_recorded(20)                            # (an older block, repaired late)
+    assert end.last_step == 40
+
+
+def test_status_step_reads_the_step_value():
+    assert status_step({'state': 'finished', 'step': '2894'}) == 2894
+    assert status_step({'state': 'finished'}) is None
+    assert status_step({'step': 'x'}) is None
+
+
+def test_end_rule_refuses_negative_or_nan_times():
     for bad in (-1.0, float('nan')):
-        with pytest.raises(ValueError, match=field):
-            EndRule(**{field: bad})
+        with pytest.raises(ValueError, match='timeout_s'):
+            EndRule(timeout_s=bad)
 
 
 # --- the launcher ------------------------------------------------------------------------------

@@ -4,12 +4,17 @@ Recording a running twin: raw subscriptions into an MCAP file, and the recorder'
 :class:`TopicRecorder` subscribes with ``raw=True`` (the CDR bytes as they arrive, what rosbag2
 stores) to the twin's topics of a node's graph and writes them with
 :class:`~vbi_twin.io.mcap_rosbag2.Rosbag2McapWriter`.  Topics are given up front
-(``topics=[(name, type, qos), ...]``, subscribed at once) and/or discovered from the graph every
-``discover_period_s`` of wall time by name pattern (default ``/vbi/*``, ``/clock``,
-``/diagnostics``).  Log time = the message's ``received_timestamp`` (system clock, ns), publish
-time = its ``source_timestamp``, as rosbag2 does.  The offered QoS of the publishers found on
-the graph is stored in the channel metadata; the subscription requests reliable (transient
-local) only if every publisher offers it.
+(``topics=[(name, type, qos), ...]``, subscribed at once with the QoS their publishers offer, so
+that a reader is matched as soon as a publisher appears: :func:`twin_topics` lists the twin's)
+and/or discovered from the graph every ``discover_period_s`` of wall time by name pattern
+(default ``/vbi/*``, ``/clock``, ``/diagnostics``; ``exclude`` patterns are never recorded).  A
+topic's channel is written with its first message, so the file holds the topics that were
+published.  Log time = the message's ``received_timestamp`` (system clock, ns), publish time =
+its ``source_timestamp``, as rosbag2 does.  The offered QoS (given, or that of the publishers
+found on the graph) is stored in the channel metadata; a discovered topic is read reliable
+(transient local) only if every publisher offers it.  :meth:`TopicRecorder.close` first takes
+what is still queued in the subscriptions, so a sample that a publisher has had acknowledged is
+in the file.
 
 The recorder node (:mod:`vbi_twin.nodes.recorder_node`) opens its outputs with
 :func:`mcap_sink` (parameter ``mcap``: a path) and :func:`rerun_sink` (parameter ``rerun``:
@@ -24,14 +29,42 @@ import fnmatch
 import importlib
 import logging
 import time
-from typing import Any, Dict, List, Sequence
+from typing import Any, Callable, Dict, Iterable, List, Optional, Sequence, Tuple
 
+from vbi_twin import topics as tp
 from vbi_twin.io.mcap_rosbag2 import QosProfile, Rosbag2McapWriter
 
 _LOG = logging.getLogger(__name__)
 
 #: Topic name patterns recorded by default (``fnmatch``; ``*`` also matches ``/``).
 DEFAULT_PATTERNS = ('/vbi/*', '/clock', '/diagnostics')
+#: The per-step outputs kept for recorders and viewers (published only while something reads
+#: them); the block topics and ``/vbi/steps`` hold the same values.
+PER_STEP_TOPICS = (tp.AXLES, tp.AXLES_NEXT, tp.SURFACE, tp.MIDSPAN)
+#: Fixed topics whose publishers are not the twin's nodes (their offer is not known: found on
+#: the graph instead of subscribed up front).
+EXTERNAL_TOPICS = (tp.TRAFFIC_RECORDS,)
+
+
+def twin_topics(vehicles: Iterable[str] = (), per_step: bool = True
+                ) -> List[Tuple[str, str, tp.QosSpec]]:
+    """
+    Return the topics the twin's nodes publish, as ``(name, type, offered QoS)``.
+
+    Parameters
+    ----------
+    vehicles : iterable of str
+        Vehicle names of the configuration (their sprung-mass state topics).
+    per_step : bool
+        With the per-step outputs (:data:`PER_STEP_TOPICS`).
+
+    """
+    out = [(name, typ, tp.OFFERED_QOS[name]) for name, typ in tp.TYPES.items()
+           if name not in EXTERNAL_TOPICS and (per_step or name not in PER_STEP_TOPICS)]
+    out += [(tp.shape_topic(s), tp.SHAPE_TYPE, tp.SHAPE_QOS) for s in tp.STRUCTURES]
+    out += [(tp.truck_state_topic(v), tp.TRUCK_STATE_TYPE, tp.TRUCK_STATE_QOS)
+            for v in vehicles]
+    return out
 
 
 def message_class(type_name: str) -> Any:
@@ -51,9 +84,12 @@ class TopicRecorder:
     path : str or Path
         Output ``.mcap``.
     topics : sequence of (name, type) or (name, type, qos), optional
-        Topics to subscribe to now; ``qos`` (an rclpy QoSProfile) is the publishers' offer.
+        Topics to subscribe to now; ``qos`` (an rclpy QoSProfile or a
+        :class:`~vbi_twin.topics.QosSpec`) is the publishers' offer.
     patterns : sequence of str
         Name patterns of topics to discover on the graph (empty: no discovery).
+    exclude : sequence of str
+        Name patterns of topics never recorded (neither given nor discovered).
     discover_period_s : float
         Wall time between graph discoveries.
     depth : int
@@ -64,14 +100,20 @@ class TopicRecorder:
     """
 
     def __init__(self, node: Any, path: Any, *, topics: Sequence[tuple] = (),
-                 patterns: Sequence[str] = DEFAULT_PATTERNS, discover_period_s: float = 0.5,
-                 depth: int = 1000, **writer_kwargs: Any) -> None:
+                 patterns: Sequence[str] = DEFAULT_PATTERNS, exclude: Sequence[str] = (),
+                 discover_period_s: float = 0.5, depth: int = 1000,
+                 **writer_kwargs: Any) -> None:
         from rclpy.clock import Clock, ClockType
         self.node = node
         self.depth = int(depth)
         self.patterns = tuple(patterns)
+        self.exclude = tuple(exclude)
         self.writer = Rosbag2McapWriter(path, **writer_kwargs)
         self._subs: Dict[str, Any] = {}
+        #: (type, offers) of each subscribed topic, until its channel is written
+        self._pending: Dict[str, Tuple[str, Optional[List[QosProfile]]]] = {}
+        #: callbacks ``f(raw bytes)`` run after a message of the topic is written
+        self._watch: Dict[str, Callable[[bytes], None]] = {}
         self.counts: Dict[str, int] = {}
         self._closed = False
         self._t_last = time.monotonic()
@@ -87,13 +129,21 @@ class TopicRecorder:
     def _wanted(self, name: str) -> bool:
         return any(fnmatch.fnmatchcase(name, p) for p in self.patterns)
 
+    def _excluded(self, name: str) -> bool:
+        return any(fnmatch.fnmatchcase(name, p) for p in self.exclude)
+
+    def watch(self, name: str, callback: Callable[[bytes], None]) -> None:
+        """Call ``callback(raw CDR bytes)`` for every message of ``name`` once it is written."""
+        self._watch[name] = callback
+
     def discover(self) -> List[str]:
         """Subscribe to new matching topics on the graph; return their names."""
         if self._closed:
             return []
         new = []
         for name, types in self.node.get_topic_names_and_types():
-            if name in self._subs or not types or not self._wanted(name):
+            if name in self._subs or not types or not self._wanted(name) \
+                    or self._excluded(name):
                 continue
             try:
                 self.subscribe(name, types[0])
@@ -105,12 +155,16 @@ class TopicRecorder:
     def subscribe(self, name: str, type_name: str, qos: Any = None) -> None:
         """Record ``name`` of ``type_name`` (``qos``: the publishers' offer, if known)."""
         from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-        if name in self._subs:
+        if name in self._subs or self._excluded(name):
             return
         cls = message_class(type_name)
-        offered = [qos] if qos is not None else [
-            i.qos_profile for i in self.node.get_publishers_info_by_topic(name)]
-        offers = [QosProfile.from_rclpy(q) for q in offered]
+        if isinstance(qos, tp.QosSpec):
+            offers = [QosProfile(history=qos.history, depth=qos.depth,
+                                 reliability=qos.reliability, durability=qos.durability)]
+        else:
+            offered = [qos] if qos is not None else [
+                i.qos_profile for i in self.node.get_publishers_info_by_topic(name)]
+            offers = [QosProfile.from_rclpy(q) for q in offered]
         reliable = bool(offers) and all(o.reliability == 'reliable' for o in offers)
         latched = bool(offers) and all(o.durability == 'transient_local' for o in offers)
         # a reliable offer is read keep-all: a lagging recorder then holds keep-all writers back
@@ -120,7 +174,7 @@ class TopicRecorder:
             depth=self.depth,
             reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
             durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
-        self.writer.add_topic(name, type_name, offers or None)
+        self._pending[name] = (type_name, offers or None)
         self.counts[name] = 0
 
         def on_raw(data: bytes, info: Any = None) -> None:
@@ -136,9 +190,23 @@ class TopicRecorder:
             recv = info.get('received_timestamp') or None
             src = info.get('source_timestamp') or None
         log = int(recv) if recv else time.time_ns()
+        pending = self._pending.pop(name, None)
+        if pending is not None:               # the channel, with the topic's first message
+            self.writer.add_topic(name, *pending)
         self.writer.write(name, data, log, int(src) if src else log)
         self.counts[name] += 1
         self._t_last = time.monotonic()
+        watch = self._watch.get(name)
+        if watch is not None:
+            watch(data)
+
+    def drain(self) -> int:
+        """Record what is queued in the subscriptions now; return how many messages."""
+        n = 0
+        for name, sub in list(self._subs.items()):
+            n += drain_subscription(sub, lambda data, info, name=name:
+                                    self._on_raw(name, data, info))
+        return n
 
     def idle_s(self) -> float:
         """Wall seconds since the last recorded message (how settled the recording is)."""
@@ -146,13 +214,22 @@ class TopicRecorder:
 
     @property
     def topics(self) -> List[str]:
-        """Recorded topic names."""
+        """Subscribed topic names."""
         return sorted(self._subs)
 
+    @property
+    def recorded(self) -> Dict[str, int]:
+        """Messages recorded per topic, for the topics that have any."""
+        return {k: v for k, v in sorted(self.counts.items()) if v}
+
     def close(self) -> None:
-        """Stop recording and finish the file."""
+        """Record what is still queued in the subscriptions, stop recording, finish the file."""
         if self._closed:
             return
+        try:
+            self.drain()
+        except Exception as exc:  # noqa: BLE001 - the node may be shutting down
+            _LOG.warning('taking the last queued messages: %s', exc)
         self._closed = True
         if self._timer is not None:
             self.node.destroy_timer(self._timer)
@@ -164,7 +241,25 @@ class TopicRecorder:
         self.writer.close()
 
 
-def mcap_sink(node: Any, arg: str, discover_period_s: float = 0.5) -> TopicRecorder:
+def drain_subscription(sub: Any, callback: Callable[[Any, Any], None]) -> int:
+    """
+    Take every message queued in an rclpy subscription now, ``callback(msg, info)`` each.
+
+    What the executor would hand over later, taken at once (before a subscription is destroyed:
+    a sample its publisher has had acknowledged is then not lost).  Returns how many.
+    """
+    n = 0
+    while True:
+        with sub.handle:
+            got = sub.handle.take_message(sub.msg_type, sub.raw)
+        if got is None:
+            return n
+        callback(*got)
+        n += 1
+
+
+def mcap_sink(node: Any, arg: str, discover_period_s: float = 0.5, *,
+              topics: Sequence[tuple] = (), exclude: Sequence[str] = ()) -> TopicRecorder:
     """
     Open the recorder output ``mcap`` = ``PATH``: the twin topics of the graph, to ``PATH``.
 
@@ -173,7 +268,8 @@ def mcap_sink(node: Any, arg: str, discover_period_s: float = 0.5) -> TopicRecor
     ``vbi_twin`` (key ``config``) written when the file opens (so that a recording recovered
     after a crash keeps it), and in the rosbag2 metadata ``custom_data`` (key
     ``vbi_twin.config``) written when it is finished.  ``discover_period_s``: wall s between
-    looks at the graph for new topics (:class:`TopicRecorder`).
+    looks at the graph for new topics; ``topics``: subscribed at once, ``exclude``: name
+    patterns never recorded (:class:`TopicRecorder`).
 
     Raises
     ------
@@ -197,8 +293,8 @@ def mcap_sink(node: Any, arg: str, discover_period_s: float = 0.5) -> TopicRecor
         text = dump_yaml(cfg)
         custom[CONFIG_KEY] = text
         records[METADATA_NAME] = {'config': text}
-    return TopicRecorder(node, arg, custom_data=custom, metadata=records,
-                         discover_period_s=discover_period_s)
+    return TopicRecorder(node, arg, topics=topics, exclude=exclude, custom_data=custom,
+                         metadata=records, discover_period_s=discover_period_s)
 
 
 def _parse_rerun(arg: str) -> Dict[str, Any]:
@@ -247,4 +343,5 @@ def rerun_sink(node: Any, arg: str) -> Any:
     return RerunTopicSink(sink)
 
 
-__all__ = ['DEFAULT_PATTERNS', 'TopicRecorder', 'mcap_sink', 'message_class', 'rerun_sink']
+__all__ = ['DEFAULT_PATTERNS', 'EXTERNAL_TOPICS', 'PER_STEP_TOPICS', 'TopicRecorder',
+           'drain_subscription', 'mcap_sink', 'message_class', 'rerun_sink', 'twin_topics']

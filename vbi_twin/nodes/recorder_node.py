@@ -1,20 +1,28 @@
 """
 Recorder node: the live twin's topics into an MCAP file and/or a rerun recording.
 
-``mcap`` (a path) records every twin topic found on the graph (``/vbi/*``, ``/clock``,
-``/diagnostics``) from raw subscriptions, in rosbag2's layout
+``mcap`` (a path) records the twin's topics from raw subscriptions, in rosbag2's layout
 (:class:`vbi_twin.io.ros_record.TopicRecorder`), with the configuration stored for
-``vbi-twin replay --resimulate``.  ``rerun`` (``FILE.rrd``, ``connect[=URL]`` or
-``serve[=PORT]``) logs the deflections, contact forces, shapes and 1+IM to rerun
-(:class:`vbi_twin.io.mcap_rerun.RerunTopicSink`).
+``vbi-twin replay --resimulate``: the topics the twin's nodes publish are subscribed when the
+node starts, with the QoS they are offered with (:func:`vbi_twin.io.ros_record.twin_topics`:
+the fixed topics, the shapes, the vehicles' state topics of the configuration), so that the
+bridge and the trucks, which wait for the recorder's readers, find them matched as soon as
+their publishers exist; other topics on the graph (``/vbi/*``, ``/clock``, ``/diagnostics``)
+are found by discovery.  ``per_step`` false leaves out the per-step outputs (``/vbi/axles``,
+``/vbi/axles/next``, ``/vbi/surface``, ``/vbi/midspan``: published only while something reads
+them), whose values the block topics and ``/vbi/steps`` hold.  ``rerun`` (``FILE.rrd``,
+``connect[=URL]`` or ``serve[=PORT]``) logs the deflections, contact forces, shapes and 1+IM
+to rerun (:class:`vbi_twin.io.mcap_rerun.RerunTopicSink`).
 
-The node ends by itself when the run is over (:mod:`vbi_twin.nodes.run_end`): the bridge,
-the truck nodes and the monitor have left the graph (or the bridge has reported the end and
-the others have left) and nothing new has arrived for ``settle`` wall seconds; ``end_timeout``
-after the end of the run it closes the recordings anyway.  ``result_file`` gets the messages
-recorded per topic.  ``nice`` lowers the process's CPU priority (the launcher sets 10): the
-recorder takes what the twin publishes as the cores allow, and the lockstep exchange between
-the bridge and the trucks, which is what sets the pace, is served first.
+The node ends by itself when the run is over (:mod:`vbi_twin.nodes.run_end`): the bridge has
+reported ``finished`` or ``failed`` on ``/vbi/bridge/status`` (or, from a bridge that publishes
+no status topic, on ``/diagnostics``), its steps are in the recording (``/vbi/steps`` up to the
+step it reported) or it has left the graph, and the truck nodes and the monitor have left; it
+then takes what is still queued in its subscriptions and closes the recordings.
+``end_timeout`` after the end of the run it closes them anyway.  ``result_file`` gets the
+messages recorded per topic.  ``nice`` lowers the process's CPU priority (the launcher sets
+10): the recorder takes what the twin publishes as the cores allow, and the lockstep exchange
+between the bridge and the trucks, which is what sets the pace, is served first.
 """
 
 from __future__ import annotations
@@ -24,21 +32,23 @@ import sys
 import time
 from typing import Any, Dict, List, Optional
 
-from diagnostic_msgs.msg import DiagnosticArray
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64
+from std_msgs.msg import Float64, Float64MultiArray
 
 from vbi_twin.core.errors import ConfigError
-from vbi_twin.io.ros_record import mcap_sink, rerun_sink
+from vbi_twin.io.ros_record import (
+    drain_subscription, mcap_sink, PER_STEP_TOPICS, rerun_sink, twin_topics)
 from vbi_twin.nodes import messages as m
 from vbi_twin.nodes.params import flag, integer, number, Setting, text
-from vbi_twin.nodes.run_end import COMPLETE, EndRule, RunEnd
+from vbi_twin.nodes.run_end import COMPLETE, EndRule, RunEnd, status_step
 from vbi_twin.nodes.runtime import run, TwinNode
 
-BRIDGE_HARDWARE_ID = 'vbi_twin/bridge'
-#: Wall s between looks at the graph for new topics: the bridge and the trucks wait for the
-#: recorder's subscriptions before they start, so a new publisher is found at once.
-DISCOVER_PERIOD = 0.05
+#: Wall s between looks at the graph for topics that are not subscribed up front.
+DISCOVER_PERIOD = 0.25
+#: Wall s between judgements of the end of the run.
+POLL_PERIOD = 0.05
 
 
 class RecorderNode(TwinNode):
@@ -48,8 +58,10 @@ class RecorderNode(TwinNode):
         Setting('mcap', '', 'MCAP file to record every twin topic to (empty: none)', text),
         Setting('rerun', '', "rerun destination: 'FILE.rrd', 'connect[=URL]' or "
                 "'serve[=PORT]' (empty: none)", text),
-        Setting('settle', 0.25, 'wall s without a new message, once the twin nodes have '
-                'left, after which the recordings are closed', number(0.0)),
+        Setting('per_step', True, 'record the per-step outputs /vbi/axles, /vbi/axles/next, '
+                '/vbi/surface and /vbi/midspan (false: the block topics and /vbi/steps only, '
+                'which hold the same values; the nodes then publish no per-step messages)',
+                flag),
         Setting('end_timeout', 30.0, 'wall s after the end of the run after which the '
                 'recordings are closed whatever is still on the graph', number(0.0)),
         Setting('exit_when_done', True, 'exit once the recordings are closed', flag),
@@ -65,22 +77,32 @@ class RecorderNode(TwinNode):
             raise ConfigError('mcap', '', "a path, or a 'rerun' destination (nothing to record)")
         if s['nice']:
             os.nice(s['nice'])
-        self.end = RunEnd(EndRule(s['settle'], s['end_timeout']))
+        self.end = RunEnd(EndRule(s['end_timeout']))
         self.verdict = ''
-        self.t_last = time.monotonic()
         self.t_sim = 0.0
         self.forwarded: Dict[str, int] = {}
         self.model = None
         self.viewer = None
+        self._viewer_subs: List[Any] = []
         if s['rerun']:
             from vbi_twin.core.model import build_model
             self.model = build_model(self.cfg)
             self.viewer = rerun_sink(self, s['rerun'])
             self._subscribe_viewer()
-        self.recorder = mcap_sink(self, s['mcap'], DISCOVER_PERIOD) if s['mcap'] else None
-        self.create_subscription(DiagnosticArray, m.DIAGNOSTICS, self._on_diagnostics,
-                                 m.DIAG_QOS)
-        self.create_timer(0.1, self._poll)
+        self.recorder = None
+        if s['mcap']:
+            per_step = s['per_step']
+            topics = [(name, typ, m.rclpy_qos(qos)) for name, typ, qos in
+                      twin_topics([v.name for v in self.cfg.vehicles], per_step)]
+            self.recorder = mcap_sink(self, s['mcap'], DISCOVER_PERIOD, topics=topics,
+                                      exclude=() if per_step else PER_STEP_TOPICS)
+            self.recorder.watch(m.STEPS, self._on_steps_raw)
+        self._own = [
+            self.create_subscription(DiagnosticStatus, m.BRIDGE_STATUS, self._on_bridge_status,
+                                     m.LATCHED_QOS),
+            self.create_subscription(DiagnosticArray, m.DIAGNOSTICS, self._on_diagnostics,
+                                     m.DIAG_QOS)]
+        self.create_timer(POLL_PERIOD, self._poll)
         what = [x for x in (s['mcap'], s['rerun'] and f'rerun {s["rerun"]}') if x]
         self.get_logger().info(f'recording to {" and ".join(what)}')
 
@@ -93,8 +115,8 @@ class RecorderNode(TwinNode):
                   (m.IMPACT, Float64, m.SLOW_QOS), (m.IMPACT_CROSSING, Float64, m.SLOW_QOS)]
         topics += [(m.shape_topic(n), m.PolygonStamped, m.SLOW_QOS)
                    for n in ('deck', 'slab1', 'slab2') if self.model.structure.has(n)]
-        for topic, mtype, qos in topics:
-            self.create_subscription(mtype, topic, self._forwarder(topic), qos)
+        self._viewer_subs = [self.create_subscription(mtype, topic, self._forwarder(topic), qos)
+                             for topic, mtype, qos in topics]
 
     def _forwarder(self, topic: str):
         def forward(msg: Any) -> None:
@@ -105,7 +127,6 @@ class RecorderNode(TwinNode):
         return forward
 
     def _to_viewer(self, topic: str, msg: Any, t: float) -> None:
-        self.t_last = time.monotonic()
         if self.viewer is None:
             return
         self.forwarded[topic] = self.forwarded.get(topic, 0) + 1
@@ -124,23 +145,36 @@ class RecorderNode(TwinNode):
                 self.get_logger().error(f'closing the rerun recording: {exc}')
 
     # --- end of run ----------------------------------------------------------------------------
+    def _on_bridge_status(self, msg: DiagnosticStatus) -> None:
+        values = m.status_values(msg)
+        self.end.bridge_status(values.get('state', ''), status_step(values))
+
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        # the bridge's status on /diagnostics: the end of the run from a bridge that publishes
+        # no /vbi/bridge/status
         for st in msg.status:
-            if st.hardware_id == BRIDGE_HARDWARE_ID:
-                self.end.bridge_state(m.status_values(st).get('state', ''))
+            if st.hardware_id == m.BRIDGE_ID:
+                values = m.status_values(st)
+                self.end.bridge_status(values.get('state', ''), status_step(values))
         if self.viewer is not None:
             self._to_viewer(m.DIAGNOSTICS, msg, m.stamp_seconds(msg.header.stamp))
 
-    def idle_s(self) -> float:
-        """Wall s since the last message recorded or drawn."""
-        idle = time.monotonic() - self.t_last
-        return min(idle, self.recorder.idle_s()) if self.recorder is not None else idle
+    def _on_steps_raw(self, data: bytes) -> None:
+        """Note the last step of a recorded /vbi/steps block (column 0 of its last row)."""
+        try:
+            msg = deserialize_message(data, Float64MultiArray)
+            dims = msg.layout.dim
+            rows, cols = int(dims[0].size), int(dims[1].size)
+            if rows > 0 and len(msg.data) >= rows * cols:
+                self.end.steps_recorded(int(msg.data[(rows - 1) * cols]))
+        except Exception:  # noqa: BLE001 - a malformed block: the bridge's departure decides
+            pass
 
     def _poll(self) -> None:
         if self.verdict:
             return
         nodes = self.get_node_names()
-        verdict = self.end.update(time.monotonic(), nodes, self.idle_s())
+        verdict = self.end.update(time.monotonic(), nodes)
         if verdict is None:
             return
         self.verdict = verdict
@@ -153,9 +187,14 @@ class RecorderNode(TwinNode):
             self.done = True
 
     def _close(self) -> None:
+        for sub in self._viewer_subs:          # what is queued for rerun goes in too
+            if self.viewer is None:
+                break
+            topic = sub.topic_name
+            drain_subscription(sub, lambda msg, info, f=self._forwarder(topic): f(msg))
         self._close_viewer()
         if self.recorder is not None:
-            self.recorder.close()
+            self.recorder.close()             # (it takes what is queued first)
         res = self.result()
         counts = res['messages'] or res['rerun_messages']
         self.get_logger().info(f'recording closed ({res["end"]}): {sum(counts.values())} '
@@ -167,7 +206,7 @@ class RecorderNode(TwinNode):
         rec = self.recorder
         return {
             'mcap': self.settings['mcap'], 'rerun': self.settings['rerun'],
-            'messages': dict(sorted(rec.counts.items())) if rec is not None else {},
+            'messages': rec.recorded if rec is not None else {},
             'rerun_messages': dict(sorted(self.forwarded.items())),
             'end': self.verdict or 'stopped',
         }

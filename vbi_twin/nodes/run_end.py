@@ -1,28 +1,36 @@
 """
 When a recording of the live twin is complete: the end-of-run rule of the recorder node.
 
-ROS-free, so that it is tested in memory.  The recorder feeds :class:`RunEnd` with what it
-sees every poll: the node names on the graph, the bridge's last state on ``/diagnostics`` and
-how long ago the last message was recorded.  The run is *over* once the bridge, seen before,
-has left the graph, or has reported ``finished`` / ``failed``.  The recording is *complete*
-once the run is over, no truck node or monitor is left on the graph (nor the bridge, unless it
-has reported the end) and nothing new has arrived for ``settle_s``: each writer waits until its
-reliable readers have acknowledged every sample before it exits, so what is left in flight is
-at most what the executor has not yet handed over.  ``timeout_s`` after the run is over the
-recording is closed whatever is still on the graph (a node that hangs, or one killed, which
-the graph forgets only after its DDS lease).
+ROS-free, so that it is tested in memory.  The recorder feeds :class:`RunEnd` with the bridge's
+state and step (from the latched ``/vbi/bridge/status``, or from the bridge's status on
+``/diagnostics`` while a bridge publishes no status topic), the last step of the ``/vbi/steps``
+record it holds, and, every poll, the node names on the graph.
+
+The run is *over* once the bridge has reported ``finished`` / ``failed``, or once the bridge,
+seen before, has left the graph.  The recording is *complete* once the run is over and
+
+- the bridge's steps are in: the ``/vbi/steps`` record reaches the step of the bridge's final
+  status (the steps count), or the bridge has left the graph (it leaves only once every reader
+  has acknowledged its samples);
+- the truck nodes and the monitor, which publish up to the end of the run and leave once their
+  readers have acknowledged their last samples, have left the graph.
+
+No settle time: what has been acknowledged is in the recorder's subscriptions, which it drains
+before it closes the file.  ``timeout_s`` after the run is over the recording is closed whatever
+is still missing (a node that hangs, or one killed, which the graph forgets only after its DDS
+lease).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 import fnmatch
-from typing import Iterable, Optional
+from typing import Iterable, Mapping, Optional
 
-#: Node names of the twin whose departure ends a recording (``fnmatch`` patterns).
+#: Node names of the twin that a recording waits for (``fnmatch`` patterns).
 BRIDGE = 'vbi_bridge'
 PEERS = (BRIDGE, 'vbi_truck_*', 'vbi_monitor')
-#: Bridge states on ``/diagnostics`` that end the run.
+#: Bridge states that end the run.
 FINAL_STATES = ('finished', 'failed')
 #: Verdicts of :meth:`RunEnd.update`.
 COMPLETE, TIMED_OUT = 'complete', 'timed out'
@@ -33,28 +41,31 @@ def is_peer(name: str) -> bool:
     return any(fnmatch.fnmatchcase(name, p) for p in PEERS)
 
 
+def status_step(values: Mapping[str, str]) -> Optional[int]:
+    """Return the ``step`` value of a bridge status (None if absent or not an integer)."""
+    try:
+        return int(values['step'])
+    except (KeyError, ValueError):
+        return None
+
+
 @dataclass(frozen=True)
 class EndRule:
     """
-    Settle time and timeout of the end of a recording.
+    Timeout of the end of a recording.
 
     Parameters
     ----------
-    settle_s : float
-        Wall s without a new message, once the peers have left, before the recording closes.
     timeout_s : float
-        Wall s after the end of the run after which it closes anyway.
+        Wall s after the end of the run after which the recording is closed anyway.
 
     """
 
-    settle_s: float = 0.25
     timeout_s: float = 30.0
 
     def __post_init__(self) -> None:
-        for name in ('settle_s', 'timeout_s'):
-            value = getattr(self, name)
-            if not value >= 0.0:
-                raise ValueError(f'{name} must be >= 0, got {value!r}')
+        if not self.timeout_s >= 0.0:
+            raise ValueError(f'timeout_s must be >= 0, got {self.timeout_s!r}')
 
 
 class RunEnd:
@@ -64,14 +75,27 @@ class RunEnd:
         self.rule = rule
         self.seen_bridge = False
         self.bridge_final = ''
+        #: Step of the bridge's final status (None: not reported).
+        self.final_step: Optional[int] = None
+        #: Last step of the ``/vbi/steps`` record (-1: none).
+        self.last_step = -1
         self.t_over: Optional[float] = None
 
-    def bridge_state(self, state: str) -> None:
-        """Take the ``state`` value of a bridge status on ``/diagnostics``."""
+    def bridge_status(self, state: str, step: Optional[int] = None) -> None:
+        """Take a bridge status: its ``state`` and ``step`` values (the first final one counts)."""
         if state in FINAL_STATES and not self.bridge_final:
             self.bridge_final = state
+            self.final_step = step
 
-    def update(self, now: float, nodes: Iterable[str], idle_s: float) -> Optional[str]:
+    def steps_recorded(self, step: int) -> None:
+        """Take the last step of a ``/vbi/steps`` block that was recorded."""
+        self.last_step = max(self.last_step, int(step))
+
+    def steps_in(self) -> bool:
+        """Whether the ``/vbi/steps`` record reaches the step of the bridge's final status."""
+        return self.final_step is not None and self.last_step >= self.final_step
+
+    def update(self, now: float, nodes: Iterable[str]) -> Optional[str]:
         """
         Judge the recording at wall time ``now`` (s, monotonic).
 
@@ -81,8 +105,6 @@ class RunEnd:
             Monotonic wall time (s).
         nodes : iterable of str
             Names of the nodes on the graph now.
-        idle_s : float
-            Wall s since the last recorded message.
 
         Returns
         -------
@@ -97,18 +119,24 @@ class RunEnd:
             return None
         if self.t_over is None:
             self.t_over = now
-        others = peers - {BRIDGE}
-        if not others and (self.bridge_final or not bridge_here) \
-                and idle_s >= self.rule.settle_s:
+        bridge_done = not bridge_here or self.steps_in()
+        if bridge_done and not peers - {BRIDGE}:
             return COMPLETE
         if now - self.t_over >= self.rule.timeout_s:
             return TIMED_OUT
         return None
 
     def waiting_for(self, nodes: Iterable[str]) -> str:
-        """Name the peers still on the graph (for the timeout's warning)."""
-        return ', '.join(sorted(n for n in nodes if is_peer(n))) or 'nothing'
+        """Name what the recording still waits for (for the timeout's warning)."""
+        peers = {n for n in nodes if is_peer(n)}
+        if self.steps_in():
+            peers.discard(BRIDGE)
+        what = sorted(peers)
+        if BRIDGE in peers and self.final_step is not None:
+            what.append(f'/vbi/steps up to step {self.final_step} (last recorded: '
+                        f'{self.last_step})')
+        return ', '.join(what) or 'nothing'
 
 
 __all__ = ['BRIDGE', 'COMPLETE', 'EndRule', 'FINAL_STATES', 'PEERS', 'RunEnd', 'TIMED_OUT',
-           'is_peer']
+           'is_peer', 'status_step']
