@@ -170,7 +170,7 @@ def test_close_records_what_is_queued_in_the_subscriptions(ros, tmp_path):
 
 
 def _steps_block(k0, rows):
-    """A /vbi/steps block of ``rows`` steps from ``k0`` (column 0: the step; one axle)."""
+    """Return a /vbi/steps block of ``rows`` steps from ``k0`` (column 0: the step; one axle)."""
     from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout
     cols = 1 + 9 + 2
     data = np.zeros((rows, cols))
@@ -183,9 +183,11 @@ def _steps_block(k0, rows):
 
 def test_the_recorder_ends_on_the_latched_bridge_status_and_the_steps_count(ros, tmp_path):
     """
-    A bridge that says 'finished' at step 30 on /vbi/bridge/status before the recorder starts
-    (transient local: the recorder gets it late) and stays on the graph: the recorder closes
-    once /vbi/steps holds step 30, complete, without waiting for the bridge to leave.
+    Close once /vbi/steps holds the step of the bridge's latched final status.
+
+    The bridge says 'finished' at step 30 on /vbi/bridge/status before the recorder starts
+    (transient local: the recorder gets it late) and stays on the graph: the recorder closes,
+    complete, without waiting for the bridge to leave.
     """
     import rclpy
     from diagnostic_msgs.msg import DiagnosticStatus
