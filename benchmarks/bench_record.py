@@ -12,7 +12,11 @@ Recording benchmarks: MCAP write cost per message and ``to-rrd`` of a 60 s sessi
    ``--record``, in alternating pairs (``--pairs``, default 3); per pair the ratio of the
    launcher's whole wall time (start to exit, what a user waits for: node start-up, the run
    and the end of the recording) and of the bridge's run alone (``wall_s``); the medians.
-   With ``--record`` the launcher starts a fifth process, the recorder node.
+   With ``--record`` the launcher starts a fifth process, the recorder node.  The whole time
+   is split, from the nodes' log lines, into the start (launcher start to the bridge's first
+   step), the run (the bridge's steps) and the end (the bridge's last step to the launcher's
+   exit); ``closed_s`` is the recorder's close after the bridge's last step; ``cpu_s`` the CPU
+   seconds of each node; the load average of the machine is printed before and after.
 
 Usage: ``.venv/bin/python benchmarks/bench_record.py [--seconds 60] [--pairs 3] [--json]
 [--no-launch | --launch-only]``.
@@ -22,6 +26,7 @@ import argparse
 import json
 import os
 from pathlib import Path
+import re
 import subprocess
 import sys
 import tempfile
@@ -99,29 +104,63 @@ def bench_to_rrd(tmp, seconds):
             'rows': rep.rows, 'complete': rep.source.complete}
 
 
+#: A node's log line: ``[INFO] [epoch s] [node]: text``.
+_LOG_LINE = re.compile(r'^\[\w+\] \[(\d+\.\d+)\] \[(\w+)\]: (.*)$')
+#: (name, node, start of the text) of the log lines that mark the phases of a launch.
+_MARKS = (('first_step', 'vbi_bridge', 'all trucks registered'),
+          ('last_step', 'vbi_bridge', 'finished '),
+          ('closed', 'vbi_recorder', 'recording closed'))
+
+
+def _marks(stderr):
+    """Return the epoch s of the phase marks found in the nodes' log lines."""
+    out = {}
+    for line in stderr.splitlines():
+        hit = _LOG_LINE.match(line.strip())
+        if hit is None:
+            continue
+        for name, node, head in _MARKS:
+            if hit.group(2) == node and hit.group(3).startswith(head) and name not in out:
+                out[name] = float(hit.group(1))
+    return out
+
+
 def _launch_wall(record, tmp):
-    """Return (launcher wall s, bridge run wall s) of a lockstep case-study launch."""
+    """Return the wall times (s) of a lockstep case-study launch: whole, run, phases, CPU."""
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     env.setdefault('ROS_DOMAIN_ID', str(100 + (os.getpid() + 53) % 101))
     env.setdefault('AMENT_PREFIX_PATH', sys.prefix)
-    cmd = [sys.executable, '-m', 'vbi_twin.cli', 'launch', '--json', '--quiet']
+    cmd = [sys.executable, '-m', 'vbi_twin.cli', 'launch', '--json']
     if record:
         cmd += ['--record', str(Path(tmp) / 'overhead.mcap')]
+    t0_epoch = time.time()
     t0 = time.perf_counter()
     out = subprocess.run(['timeout', '-k', '5', '300'] + cmd, env=env, capture_output=True,
                          text=True)
     wall = time.perf_counter() - t0
+    t1_epoch = t0_epoch + wall
     if out.returncode != 0:
         tail = out.stderr.strip().splitlines()[-3:]
         sys.stderr.write(f'launch{" --record" if record else ""} failed (exit '
                          f'{out.returncode}): {" | ".join(tail)}\n')
         return None
-    return wall, float(json.loads(out.stdout)['wall_s'])
+    result = json.loads(out.stdout)
+    twin = result['twin']
+    res = {'wall': wall, 'run': float(result['wall_s']),
+           'cpu_s': {k: v.get('cpu_s') for k, v in twin['nodes'].items()}}
+    mk = _marks(out.stderr)
+    if 'first_step' in mk and 'last_step' in mk:
+        res.update(start=mk['first_step'] - t0_epoch, run_log=mk['last_step'] - mk['first_step'],
+                   end=t1_epoch - mk['last_step'])
+        if 'closed' in mk:
+            res['closed'] = mk['closed'] - mk['last_step']
+    return res
 
 
 def bench_record_overhead(tmp, pairs=3):
     """Lockstep case study with and without recording, alternating pairs; median ratios."""
     plain, rec, failed = [], [], 0
+    load = [os.getloadavg()[0]]
     for _ in range(pairs):
         a, b = _launch_wall(False, tmp), _launch_wall(True, tmp)
         if a is None or b is None:           # a failed launch drops its pair
@@ -129,14 +168,28 @@ def bench_record_overhead(tmp, pairs=3):
             continue
         plain.append(a)
         rec.append(b)
+    load.append(os.getloadavg()[0])
     if not plain:
         raise RuntimeError('every launch pair failed')
-    p, r = np.array(plain), np.array(rec)
-    return {'pairs': len(plain), 'failed_pairs': failed,
-            'launch_plain_s': p[:, 0].tolist(), 'launch_record_s': r[:, 0].tolist(),
-            'run_plain_s': p[:, 1].tolist(), 'run_record_s': r[:, 1].tolist(),
-            'launch_ratio': float(np.median(r[:, 0] / p[:, 0])),
-            'run_ratio': float(np.median(r[:, 1] / p[:, 1]))}
+    pw, rw = np.array([a['wall'] for a in plain]), np.array([b['wall'] for b in rec])
+    pr, rr = np.array([a['run'] for a in plain]), np.array([b['run'] for b in rec])
+
+    def phases(runs):
+        keys = ('start', 'run_log', 'end', 'closed')
+        return {k: [r[k] for r in runs if k in r] for k in keys}
+
+    def cpu(runs):
+        names = sorted({n for r in runs for n in r['cpu_s']})
+        return {n: [r['cpu_s'][n] for r in runs if r['cpu_s'].get(n) is not None]
+                for n in names}
+
+    return {'pairs': len(plain), 'failed_pairs': failed, 'load_average_1min': load,
+            'launch_plain_s': pw.tolist(), 'launch_record_s': rw.tolist(),
+            'run_plain_s': pr.tolist(), 'run_record_s': rr.tolist(),
+            'phases_plain_s': phases(plain), 'phases_record_s': phases(rec),
+            'cpu_plain_s': cpu(plain), 'cpu_record_s': cpu(rec),
+            'launch_ratio': float(np.median(rw / pw)),
+            'run_ratio': float(np.median(rr / pr))}
 
 
 def main(argv=None):
@@ -179,6 +232,17 @@ def main(argv=None):
             f'{"OK" if over["launch_ratio"] <= 1.2 else "TOO SLOW"}); the bridge\'s run '
             f'{med("run_plain_s"):.2f} s vs {med("run_record_s"):.2f} s -> '
             f'x{over["run_ratio"]:.2f}\n')
+        load = over['load_average_1min']
+        sys.stdout.write(f'  load average (1 min) {load[0]:.2f} before, {load[1]:.2f} after\n')
+        for what in ('plain', 'record'):
+            ph = {k: float(np.median(v)) for k, v in over[f'phases_{what}_s'].items() if v}
+            cpu = {k: float(np.median(v)) for k, v in over[f'cpu_{what}_s'].items() if v}
+            sys.stdout.write(
+                f'  {what:6s} medians: start {ph.get("start", float("nan")):.2f} s, run '
+                f'{ph.get("run_log", float("nan")):.2f} s, end {ph.get("end", float("nan")):.2f}'
+                f' s' + (f' (recording closed {ph["closed"]:.2f} s after the last step)'
+                         if 'closed' in ph else '') + '; CPU s '
+                + ', '.join(f'{k} {v:.2f}' for k, v in cpu.items()) + '\n')
     return 0 if conv is None or conv['to_rrd_s'] < 10.0 else 1
 
 
