@@ -15,7 +15,9 @@ Recording benchmarks: MCAP write cost per message and ``to-rrd`` of a 60 s sessi
    With ``--record`` the launcher starts a fifth process, the recorder node.  The whole time
    is split, from the nodes' log lines, into the start (launcher start to the bridge's first
    step), the run (the bridge's steps) and the end (the bridge's last step to the launcher's
-   exit); ``closed_s`` is the recorder's close after the bridge's last step; ``cpu_s`` the CPU
+   exit); ``closed`` is the recorder's close after the bridge's last step (and, from its log
+   line, when the bridge's steps were in, when the other nodes had left after the end of the
+   run and how long the close took); ``cpu_s`` the CPU
    seconds of each node; the load average of the machine is printed before and after.
 
 Usage: ``.venv/bin/python benchmarks/bench_record.py [--seconds 60] [--pairs 3] [--json]
@@ -112,6 +114,12 @@ _MARKS = (('first_step', 'vbi_bridge', 'all trucks registered'),
           ('closed', 'vbi_recorder', 'recording closed'))
 
 
+#: What the recorder's closing line says of its end (s after the end of the run, and the close).
+_RECORDER_TIMES = {'bridge_done': r'bridge done (\d+\.\d+) s',
+                   'nodes_left': r'nodes left (\d+\.\d+) s',
+                   'closing': r'closing took (\d+\.\d+) s'}
+
+
 def _marks(stderr):
     """Return the epoch s of the phase marks found in the nodes' log lines."""
     out = {}
@@ -119,6 +127,11 @@ def _marks(stderr):
         hit = _LOG_LINE.match(line.strip())
         if hit is None:
             continue
+        if hit.group(2) == 'vbi_recorder' and hit.group(3).startswith('recording closed'):
+            for key, pattern in _RECORDER_TIMES.items():
+                found = re.search(pattern, hit.group(3))
+                if found:
+                    out[key] = float(found.group(1))
         for name, node, head in _MARKS:
             if hit.group(2) == node and hit.group(3).startswith(head) and name not in out:
                 out[name] = float(hit.group(1))
@@ -154,6 +167,7 @@ def _launch_wall(record, tmp):
                    end=t1_epoch - mk['last_step'])
         if 'closed' in mk:
             res['closed'] = mk['closed'] - mk['last_step']
+        res.update({k: mk[k] for k in _RECORDER_TIMES if k in mk})
     return res
 
 
@@ -175,7 +189,7 @@ def bench_record_overhead(tmp, pairs=3):
     pr, rr = np.array([a['run'] for a in plain]), np.array([b['run'] for b in rec])
 
     def phases(runs):
-        keys = ('start', 'run_log', 'end', 'closed')
+        keys = ('start', 'run_log', 'end', 'closed') + tuple(_RECORDER_TIMES)
         return {k: [r[k] for r in runs if k in r] for k in keys}
 
     def cpu(runs):
@@ -241,7 +255,9 @@ def main(argv=None):
                 f'  {what:6s} medians: start {ph.get("start", float("nan")):.2f} s, run '
                 f'{ph.get("run_log", float("nan")):.2f} s, end {ph.get("end", float("nan")):.2f}'
                 f' s' + (f' (recording closed {ph["closed"]:.2f} s after the last step)'
-                         if 'closed' in ph else '') + '; CPU s '
+                         if 'closed' in ph else '')
+                + ''.join(f', {k} {ph[k]:.2f} s' for k in _RECORDER_TIMES if k in ph)
+                + '; CPU s '
                 + ', '.join(f'{k} {v:.2f}' for k, v in cpu.items()) + '\n')
     return 0 if conv is None or conv['to_rrd_s'] < 10.0 else 1
 

@@ -100,6 +100,19 @@ def test_a_node_that_stays_times_the_recording_out():
         'vbi_bridge, vbi_truck_1, /vbi/steps up to step 120 (last recorded: 100)')
 
 
+def test_the_timing_says_when_each_part_was_done():
+    end = RunEnd()
+    assert end.timing() == 'before the end of the run'
+    end.update(0.0, TWIN)
+    end.bridge_status('finished', 10)
+    end.update(1.0, TWIN)
+    assert end.timing() == 'after the end of the run: nothing done'
+    end.steps_recorded(10)
+    end.update(1.25, TWIN)
+    assert end.update(1.5, BRIDGE_ONLY) == COMPLETE
+    assert end.timing() == 'after the end of the run: bridge done 0.25 s, nodes left 0.50 s'
+
+
 def test_only_final_bridge_states_count_and_the_first_one_stays():
     end = RunEnd()
     for state in ('', 'registering', 'running', 'waiting'):

@@ -187,6 +187,7 @@ class RecorderNode(TwinNode):
             self.done = True
 
     def _close(self) -> None:
+        t0 = time.monotonic()
         for sub in self._viewer_subs:          # what is queued for rerun goes in too
             if self.viewer is None:
                 break
@@ -198,7 +199,8 @@ class RecorderNode(TwinNode):
         res = self.result()
         counts = res['messages'] or res['rerun_messages']
         self.get_logger().info(f'recording closed ({res["end"]}): {sum(counts.values())} '
-                               f'messages on {len(counts)} topics')
+                               f'messages on {len(counts)} topics ({self.end.timing()}; '
+                               f'closing took {time.monotonic() - t0:.2f} s)')
         self.write_result(res)
 
     def result(self) -> Dict[str, Any]:

@@ -79,7 +79,11 @@ class RunEnd:
         self.final_step: Optional[int] = None
         #: Last step of the ``/vbi/steps`` record (-1: none).
         self.last_step = -1
+        #: Wall times (monotonic s) at which the run was over, the bridge's steps were in (or
+        #: it had left) and the last truck node or monitor had left, as first judged.
         self.t_over: Optional[float] = None
+        self.t_bridge_done: Optional[float] = None
+        self.t_peers_done: Optional[float] = None
 
     def bridge_status(self, state: str, step: Optional[int] = None) -> None:
         """Take a bridge status: its ``state`` and ``step`` values (the first final one counts)."""
@@ -120,11 +124,25 @@ class RunEnd:
         if self.t_over is None:
             self.t_over = now
         bridge_done = not bridge_here or self.steps_in()
-        if bridge_done and not peers - {BRIDGE}:
+        peers_done = not peers - {BRIDGE}
+        if bridge_done and self.t_bridge_done is None:
+            self.t_bridge_done = now
+        if peers_done and self.t_peers_done is None:
+            self.t_peers_done = now
+        if bridge_done and peers_done:
             return COMPLETE
         if now - self.t_over >= self.rule.timeout_s:
             return TIMED_OUT
         return None
+
+    def timing(self) -> str:
+        """Say when the bridge's part and the other nodes' part were done after the end (s)."""
+        if self.t_over is None:
+            return 'before the end of the run'
+        parts = [f'{what} {t - self.t_over:.2f} s' for what, t in (
+            ('bridge done', self.t_bridge_done), ('nodes left', self.t_peers_done))
+            if t is not None]
+        return 'after the end of the run: ' + (', '.join(parts) or 'nothing done')
 
     def waiting_for(self, nodes: Iterable[str]) -> str:
         """Name what the recording still waits for (for the timeout's warning)."""
