@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
+import functools
 from typing import Any, Dict, List, Optional, Sequence, Union
 
 import yaml
@@ -120,11 +122,19 @@ def qos_profiles_yaml(qos: QosLike) -> str:
     return _yaml([q.to_dict() for q in _qos_list(qos)]).rstrip('\n')
 
 
+@functools.lru_cache(maxsize=256)
+def _parsed_qos_yaml(text: str) -> Any:
+    # libyaml's loader where there is one: the rosbag2 metadata parses every channel's profiles
+    # when a file is closed (what a recorder waits for at the end of a run)
+    return yaml.load(text, Loader=getattr(yaml, 'CSafeLoader', yaml.SafeLoader))
+
+
 def _qos_from_yaml(text: str) -> List[Dict[str, Any]]:
     if not text:
         return []
     try:
-        doc = yaml.safe_load(text)
+        doc = _parsed_qos_yaml(text)
     except yaml.YAMLError:
         return []
-    return doc if isinstance(doc, list) else []
+    # (a copy: the same object twice in a document would be dumped as a YAML alias)
+    return copy.deepcopy(doc) if isinstance(doc, list) else []
