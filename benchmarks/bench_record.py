@@ -161,6 +161,7 @@ def _launch_wall(record, tmp):
     twin = result['twin']
     res = {'wall': wall, 'run': float(result['wall_s']),
            'cpu_s': {k: v.get('cpu_s') for k, v in twin['nodes'].items()}}
+    res['warnings'] = [line for line in out.stderr.splitlines() if line.startswith('[WARN]')]
     mk = _marks(out.stderr)
     if 'first_step' in mk and 'last_step' in mk:
         res.update(start=mk['first_step'] - t0_epoch, run_log=mk['last_step'] - mk['first_step'],
@@ -202,6 +203,7 @@ def bench_record_overhead(tmp, pairs=3):
             'run_plain_s': pr.tolist(), 'run_record_s': rr.tolist(),
             'phases_plain_s': phases(plain), 'phases_record_s': phases(rec),
             'cpu_plain_s': cpu(plain), 'cpu_record_s': cpu(rec),
+            'warnings': [r['warnings'] for r in plain + rec if r['warnings']],
             'launch_ratio': float(np.median(rw / pw)),
             'run_ratio': float(np.median(rr / pr))}
 

@@ -188,11 +188,14 @@ class RecorderNode(TwinNode):
 
     def _close(self) -> None:
         t0 = time.monotonic()
-        for sub in self._viewer_subs:          # what is queued for rerun goes in too
-            if self.viewer is None:
-                break
-            topic = sub.topic_name
-            drain_subscription(sub, lambda msg, info, f=self._forwarder(topic): f(msg))
+        try:
+            for sub in self._viewer_subs:      # what is queued for rerun goes in too
+                if self.viewer is None:
+                    break
+                drain_subscription(sub, lambda msg, info, f=self._forwarder(sub.topic_name):
+                                   f(msg))
+        except Exception as exc:  # noqa: BLE001 - stopped by a signal: the context is shut down
+            self.get_logger().warning(f'taking the last queued messages for rerun: {exc}')
         self._close_viewer()
         if self.recorder is not None:
             self.recorder.close()             # (it takes what is queued first)
