@@ -63,6 +63,17 @@ def test_a_bridge_that_left_without_a_final_status_ends_the_run():
     assert end.update(1.5, ['vbi_recorder']) == COMPLETE
 
 
+def test_a_final_status_before_the_bridge_is_on_the_graph_waits_for_the_steps():
+    """The latched status can come before the graph lists the bridge: it has not left."""
+    end = RunEnd(EndRule(timeout_s=30.0))
+    end.bridge_status('finished', 30)
+    end.steps_recorded(19)
+    assert end.update(0.0, ['vbi_recorder']) is None
+    assert end.update(0.1, ['vbi_recorder']) is None
+    end.steps_recorded(30)
+    assert end.update(0.2, ['vbi_recorder']) == COMPLETE
+
+
 def test_a_bridge_still_there_without_a_final_status_holds_the_recording():
     end = RunEnd(EndRule(timeout_s=30.0))
     assert end.update(0.0, TWIN) is None

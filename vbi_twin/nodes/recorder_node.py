@@ -20,9 +20,10 @@ no status topic, on ``/diagnostics``), its steps are in the recording (``/vbi/st
 step it reported) or it has left the graph, and the truck nodes and the monitor have left; it
 then takes what is still queued in its subscriptions and closes the recordings.
 ``end_timeout`` after the end of the run it closes them anyway.  ``result_file`` gets the
-messages recorded per topic.  ``nice`` lowers the process's CPU priority (the launcher sets
-10): the recorder takes what the twin publishes as the cores allow, and the lockstep exchange
-between the bridge and the trucks, which is what sets the pace, is served first.
+messages recorded per topic.  ``nice`` lowers the process's CPU priority once its readers
+exist (the launcher sets 10): the recorder takes what the twin publishes as the cores allow,
+and the lockstep exchange between the bridge and the trucks, which is what sets the pace, is
+served first.
 """
 
 from __future__ import annotations
@@ -75,8 +76,6 @@ class RecorderNode(TwinNode):
         s = self.settings
         if not (s['mcap'] or s['rerun']):
             raise ConfigError('mcap', '', "a path, or a 'rerun' destination (nothing to record)")
-        if s['nice']:
-            os.nice(s['nice'])
         self.end = RunEnd(EndRule(s['end_timeout']))
         self.verdict = ''
         self.t_sim = 0.0
@@ -104,6 +103,9 @@ class RecorderNode(TwinNode):
                                      m.DIAG_QOS)]
         self.create_timer(POLL_PERIOD, self._poll)
         what = [x for x in (s['mcap'], s['rerun'] and f'rerun {s["rerun"]}') if x]
+        # (once its readers exist: the bridge and the trucks wait for them before step 0)
+        if s['nice']:
+            os.nice(s['nice'])
         self.get_logger().info(f'recording to {" and ".join(what)}')
 
     # --- rerun ---------------------------------------------------------------------------------

@@ -10,8 +10,8 @@ The run is *over* once the bridge has reported ``finished`` / ``failed``, or onc
 seen before, has left the graph.  The recording is *complete* once the run is over and
 
 - the bridge's steps are in: the ``/vbi/steps`` record reaches the step of the bridge's final
-  status (the steps count), or the bridge has left the graph (it leaves only once every reader
-  has acknowledged its samples);
+  status (the steps count), or the bridge, seen before, has left the graph (it leaves only once
+  every reader has acknowledged its samples);
 - the truck nodes and the monitor, which publish up to the end of the run and leave once their
   readers have acknowledged their last samples, have left the graph.
 
@@ -123,7 +123,8 @@ class RunEnd:
             return None
         if self.t_over is None:
             self.t_over = now
-        bridge_done = not bridge_here or self.steps_in()
+        # (a bridge not seen yet has not left: the graph may list it after its status came)
+        bridge_done = (self.seen_bridge and not bridge_here) or self.steps_in()
         peers_done = not peers - {BRIDGE}
         if bridge_done and self.t_bridge_done is None:
             self.t_bridge_done = now
