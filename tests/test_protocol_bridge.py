@@ -40,7 +40,7 @@ REL = 1e-9
 
 
 def config(tmp_path, trucks, K, free_vibration=0.2):
-    """The Yang et al. 2004 beam with 1 or 2 sprung masses, coupling blocks of K steps."""
+    """Return the Yang et al. 2004 beam with 1 or 2 sprung masses, blocks of K steps."""
     paths = [YANG]
     if trucks == 2:
         (tmp_path / 'two.yaml').write_text(TWO)
@@ -275,7 +275,7 @@ def test_no_truck_registered_in_start_timeout_fails_the_run(tmp_path):
 
 # --- drops --------------------------------------------------------------------------------------
 def silent_second(tmp_path, limits, blocks=10):
-    """A run of two truck nodes in which the second one goes silent after ``blocks`` blocks."""
+    """Run two truck nodes, the second one silent after ``blocks`` blocks."""
     model = build_model(config(tmp_path, 2, 20, free_vibration=0.1))
     run = Run(model, [[0], [1]], 20, limits)
     run.register()

@@ -69,7 +69,7 @@ class MiniBridge:
                 row[1][ax] = blk.f[r] if r < blk.n_states else blk.xdot[r]
 
     def surface(self):
-        """The surface block of the next block, if due (None: nobody is on the corridor)."""
+        """Return the surface block of the next block if due (None: nobody on the corridor)."""
         e = min(self.b + self.K, self.n)
         if self.sent == self.b or any(k not in self.plans or np.isnan(self.plans[k][0]).any()
                                       for k in range(self.b + 1, e + 1)):
@@ -321,7 +321,7 @@ def test_traffic_slots_enter_and_leave_at_block_boundaries():
 
 
 def run_slots(model, vehicles, K):
-    """A traffic stream on the slots through the machine; return (slot fleet, bridge)."""
+    """Run a traffic stream on the slots through the machine; return (slot fleet, bridge)."""
     table = SlotTable(len(model.fleet.names), model.fleet.n_axles // len(model.fleet.names))
     slots = SlotFleet(model, table, iter(vehicles), block_steps=K)
     side = TruckSide(model, list(model.fleet.names), K, slots=slots)

@@ -213,7 +213,7 @@ def block_steps(solver: SolverConfig) -> int:
 def kernel_args(structure: StructuralModel, profile: ProfileArrays, fleet: Fleet,
                 state: Tuple[np.ndarray, ...]) -> tuple:
     """
-    The leading arguments of the coupled kernels, in their order.
+    Return the leading arguments of the coupled kernels, in their order.
 
     Mesh and profile arrays, the structure's banded matrices and Newmark constants, the
     fleet's axle arrays, then ``state = (u, v, a, z)`` (updated in place by the kernels).
