@@ -288,7 +288,7 @@ def mcap_sink(node: Any, arg: str, discover_period_s: float = 0.5, *,
     custom, records = {}, {}
     cfg = getattr(node, 'cfg', None)
     if cfg is not None:
-        from vbi_twin.io.config import dump_yaml
+        from vbi_twin.io.config_files import dump_yaml
         from vbi_twin.io.resimulate import CONFIG_KEY, METADATA_NAME
         text = dump_yaml(cfg)
         custom[CONFIG_KEY] = text
