@@ -98,9 +98,10 @@ class RecorderNode(TwinNode):
             self.recorder.watch(m.STEPS, self._on_steps_raw)
         self._own = [
             self.create_subscription(DiagnosticStatus, m.BRIDGE_STATUS, self._on_bridge_status,
-                                     m.LATCHED_QOS),
-            self.create_subscription(DiagnosticArray, m.DIAGNOSTICS, self._on_diagnostics,
-                                     m.DIAG_QOS)]
+                                     m.LATCHED_QOS)]
+        if self.viewer is not None:     # the rerun event log
+            self._own.append(self.create_subscription(DiagnosticArray, m.DIAGNOSTICS,
+                                                      self._on_diagnostics, m.DIAG_QOS))
         self.create_timer(POLL_PERIOD, self._poll)
         what = [x for x in (s['mcap'], s['rerun'] and f'rerun {s["rerun"]}') if x]
         # (once its readers exist: the bridge and the trucks wait for them before step 0)
@@ -152,12 +153,6 @@ class RecorderNode(TwinNode):
         self.end.bridge_status(values.get('state', ''), status_step(values))
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
-        # the bridge's status on /diagnostics: the end of the run from a bridge that publishes
-        # no /vbi/bridge/status
-        for st in msg.status:
-            if st.hardware_id == m.BRIDGE_ID:
-                values = m.status_values(st)
-                self.end.bridge_status(values.get('state', ''), status_step(values))
         if self.viewer is not None:
             self._to_viewer(m.DIAGNOSTICS, msg, m.stamp_seconds(msg.header.stamp))
 
