@@ -180,12 +180,13 @@ def test_lockstep_two_crossings_match_simulate(ros_domain_id, tmp_path):
     assert res['impact_factor'] == pytest.approx(ref.impact_factor, rel=REL)
 
 
-def test_first_launch_on_a_fresh_install_drops_nobody(ros_domain_id, tmp_path):
+def test_first_launch_on_a_fresh_install_drops_nobody(ros_domain_id, tmp_path, capsys):
     """
     With an empty numba cache (a fresh install) the first launch completes.
 
     The kernels compile once, before the nodes start; compiled in the first step instead, they
     kept the truck node silent for longer than the 2 s truck timeout and the bridge dropped it.
+    With no coupling options, ``launch`` and ``crossing`` give the same numbers (one default).
     """
     env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / 'numba_cache'))
     cmd = [sys.executable, '-m', 'vbi_twin.cli', 'launch', '--json', '--domain-id',
@@ -195,6 +196,14 @@ def test_first_launch_on_a_fresh_install_drops_nobody(ros_domain_id, tmp_path):
                           env=env)
     assert proc.returncode == 0, proc.stderr
     assert 'compiled the numerical kernels' in proc.stderr
-    tw = json.loads(proc.stdout)['twin']
+    res = json.loads(proc.stdout)
+    tw = res['twin']
     assert tw['dropped'] == [] and tw['complete'], proc.stderr
     assert any((tmp_path / 'numba_cache').rglob('*.nbi'))
+    from vbi_twin import cli
+    assert cli.main(['crossing', '--json', '--config', YANG,
+                     '--set', 'solver.free_vibration=0.2']) == 0
+    inproc = json.loads(capsys.readouterr().out)
+    for key in ('impact_factor', 'impact_factor_moment', 'deck_midspan_min_m'):
+        assert res[key] == pytest.approx(inproc[key], rel=1e-9), key
+    assert tw['steps_per_exchange'] == 20
