@@ -196,7 +196,7 @@ def run_all(opts: argparse.Namespace, before: str) -> int:
 
     block = {'solver.coupling': 'block'}
     ref1 = simulate(with_overrides(load_config(CASE), block))
-    ref1s = simulate(load_config(CASE))
+    ref1s = simulate(with_overrides(load_config(CASE), {'solver.coupling': 'staggered'}))
     ref20 = simulate(with_overrides(cfg20, block))
     cases = [
         ('lockstep, 1 truck, EventsExecutor', ['--config', CASE], 5.0, ref1),
@@ -295,7 +295,7 @@ def run_all(opts: argparse.Namespace, before: str) -> int:
              for kmh in speeds] + [('20 trucks', cfg20)]
     for title, base in cases:
         t0 = time.perf_counter()
-        stag = simulate(base)
+        stag = simulate(with_overrides(base, {'solver.coupling': 'staggered'}))
         blk = simulate(with_overrides(base, block))
         it = simulate(with_overrides(base, {'solver.coupling': 'iterated'}))
         wall = time.perf_counter() - t0
