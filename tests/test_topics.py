@@ -58,4 +58,4 @@ def test_twin_session_offers_the_nodes_qos(tmp_path):
     (ahead,) = yaml.safe_load(topics[T.AXLES_NEXT].offered_qos_profiles)
     assert ahead['history'] == 'keep_all'
     (shape,) = yaml.safe_load(topics[T.shape_topic('deck')].offered_qos_profiles)
-    assert shape['depth'] == 10
+    assert shape['depth'] == 1000

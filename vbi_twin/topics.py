@@ -152,8 +152,10 @@ STEP_QOS = QosSpec('keep_all', 1)
 #: so nothing is overwritten while a reader lives; a killed truck node (whose reader stays
 #: matched until its lease expires) cannot hold the bridge back.
 EXCHANGE_QOS = QosSpec('keep_last', 1000)
-#: Decimated topics (shapes, vehicle states, running 1+IM): reliable, volatile, keep last 10.
-SLOW_QOS = QosSpec('keep_last', 10)
+#: Decimated topics (shapes, vehicle states, running 1+IM): reliable, volatile, keep last 1000.
+#: Keep-last never holds the writer back; the depth lets a recorder that lags by up to 1000
+#: samples (ten simulated seconds at 100 Hz) still take every one of them.
+SLOW_QOS = QosSpec('keep_last', 1000)
 #: /diagnostics: reliable, keep last 100 (bursts of events).
 DIAG_QOS = QosSpec('keep_last', 100)
 #: /diagnostics read as a sign of life: best effort, so that a sample being repaired does not

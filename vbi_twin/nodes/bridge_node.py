@@ -133,7 +133,9 @@ class BridgeNode(TwinNode):
         rec = s['wait_for_recorders']
         return (self.pub_steps.get_subscription_count() >= s['wait_for_subscribers']
                 and self.pub_mid.get_subscription_count() >= s['wait_for_midspan'] + rec
-                and self.pub_clock.get_subscription_count() >= rec)
+                and self.pub_clock.get_subscription_count() >= rec
+                and all(p.get_subscription_count() >= rec
+                        for p in (self.out.pub_slope, *self.out.pub_shape.values())))
 
     def _poll(self) -> None:
         if self.proto.state == bs.REGISTERING:

@@ -145,6 +145,7 @@ class TruckNode(TwinNode):
                 or self.sub_surface.get_publisher_count() < bridge
                 or self.pub_axles.get_subscription_count() < need - bridge + rec
                 or self.pub_next.get_subscription_count() < rec
+                or any(p.get_subscription_count() < rec for p in self.pub_state.values())
                 or (monitor and (self.pub_vehicles.get_subscription_count() < monitor
                                  or self.pub_loads.get_subscription_count() < monitor + rec))):
             return
