@@ -21,7 +21,7 @@ import pytest
 
 rclpy = pytest.importorskip('rclpy')
 
-from vbi_twin.commands.launch import BRIDGE, MONITOR, NodeSpec, write_params  # noqa: E402
+from vbi_twin.commands.launch_plan import BRIDGE, MONITOR, NodeSpec, write_params  # noqa: E402
 from vbi_twin.core.config import VbiConfig, VehicleConfig  # noqa: E402
 from vbi_twin.core.model import build_model  # noqa: E402
 from vbi_twin.core.simulate import simulate  # noqa: E402

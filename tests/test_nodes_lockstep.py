@@ -15,7 +15,7 @@ import sys
 import numpy as np
 import pytest
 
-from vbi_twin.commands.launch import SUMMARY_KEYS
+from vbi_twin.core.simulate import SUMMARY_KEYS
 from vbi_twin.core.simulate import simulate
 from vbi_twin.io.config_files import load_config
 

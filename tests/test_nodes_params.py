@@ -18,8 +18,9 @@ import pytest
 from sensor_msgs.msg import JointState
 import yaml
 
-from vbi_twin.commands.launch import (child_env, nested, plan_nodes, resolve_config,
-                                      split_vehicles, traffic_config, write_params)
+from vbi_twin.commands.launch_plan import (nested, plan_nodes, resolve_config, split_vehicles,
+                                           traffic_config, write_params)
+from vbi_twin.commands.launch_supervise import child_env
 from vbi_twin.core.config import VbiConfig
 from vbi_twin.io.config_files import load_config, to_params
 from vbi_twin.nodes import messages as m

@@ -11,7 +11,7 @@ from diagnostic_msgs.msg import DiagnosticStatus
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 
-from vbi_twin.commands.launch import NodeSpec, write_params
+from vbi_twin.commands.launch_plan import NodeSpec, write_params
 from vbi_twin.core.config import VbiConfig
 from vbi_twin.nodes import messages as m
 

@@ -11,8 +11,9 @@ from pathlib import Path
 
 import pytest
 
-from vbi_twin.commands import launch
-from vbi_twin.commands.launch import NodeSpec, plan_nodes, RECORDER, supervise
+from vbi_twin.commands import launch_supervise
+from vbi_twin.commands.launch_plan import NodeSpec, plan_nodes, RECORDER, RECORDER_NICE
+from vbi_twin.commands.launch_supervise import supervise
 from vbi_twin.commands.launch_result import collect_result
 from vbi_twin.core.config import VbiConfig
 from vbi_twin.nodes.run_end import COMPLETE, EndRule, RunEnd, status_step, TIMED_OUT
@@ -169,7 +170,7 @@ def test_the_recorder_is_planned_only_with_record_or_rrd(tmp_path):
     nodes = plan_nodes(cfg, _args(record='run.mcap', rrd='run.rrd'), tmp_path)
     assert [s.name for s in nodes] == ['vbi_bridge', 'vbi_truck_0', 'vbi_monitor', RECORDER]
     rec = nodes[-1]
-    assert rec.module == 'recorder_node' and rec.settings['nice'] == launch.RECORDER_NICE
+    assert rec.module == 'recorder_node' and rec.settings['nice'] == RECORDER_NICE
     assert rec.settings['mcap'] == str(Path('run.mcap').resolve())
     assert rec.settings['rerun'] == str(Path('run.rrd').resolve())
     assert 'sinks' not in nodes[2].settings
@@ -217,13 +218,13 @@ def _nodes(tmp_path, recorder_code, recorder_polls=0):
 
 
 def test_a_recorder_that_dies_fails_the_run(tmp_path, monkeypatch):
-    monkeypatch.setattr(launch.time, 'sleep', lambda s: None)
+    monkeypatch.setattr(launch_supervise.time, 'sleep', lambda s: None)
     rc, reason = supervise(_nodes(tmp_path, 1), _args(), _NoStop())
     assert rc == 1 and 'recorder node failed (exit code 1)' in reason
 
 
 def test_the_run_ends_when_the_recorder_has_finished(tmp_path, monkeypatch):
-    monkeypatch.setattr(launch.time, 'sleep', lambda s: None)
+    monkeypatch.setattr(launch_supervise.time, 'sleep', lambda s: None)
     nodes = _nodes(tmp_path, 0, recorder_polls=5)
     assert supervise(nodes, _args(), _NoStop()) == (0, 'finished')
     assert nodes[-1].proc.polls == 0                 # it was waited for

@@ -32,16 +32,13 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 import shutil
-import time  # noqa: F401 - the tests patch launch.time.sleep
 
 from vbi_twin.commands.common import add_config_args, print_json
 from vbi_twin.commands.launch_checks import check_options, make_run_dir
-from vbi_twin.commands.launch_plan import (  # noqa: F401 - the tests import them from here
-    BRIDGE, MONITOR, nested, NodeSpec, plan_nodes, RECORDER, RECORDER_NICE, resolve_config,
-    split_vehicles, traffic_config, write_params)
-from vbi_twin.commands.launch_result import (  # noqa: F401 - SUMMARY_KEYS: re-exported
-    collect_result, print_text, read_json, SUMMARY_KEYS, verdict)
-from vbi_twin.commands.launch_supervise import (  # noqa: F401 - the tests import them here
+from vbi_twin.commands.launch_plan import (MONITOR, plan_nodes, resolve_config, traffic_config,
+                                           write_params)
+from vbi_twin.commands.launch_result import collect_result, print_text, read_json, verdict
+from vbi_twin.commands.launch_supervise import (
     child_env, Interrupt, start_node, status, stop_nodes, supervise)
 from vbi_twin.core.config import VbiConfig
 from vbi_twin.core.slots import MAX_AXLES
