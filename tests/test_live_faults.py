@@ -325,6 +325,25 @@ def test_finished_crossing_topics_are_latched(monitor):
         assert T.OFFERED_QOS[topic] == T.LATCHED_QOS, topic
 
 
+def test_bridge_node_waits_for_its_readers_even_when_the_trucks_register_first(twin_node):
+    """A registration that comes before the readers (the monitor) does not start the run."""
+    from vbi_twin.core.stepper import FleetStepper
+    from vbi_twin.nodes import exchange_block as eb
+    cfg = VbiConfig()
+    bridge = twin_node('bridge_node', BRIDGE, cfg, wait_for_subscribers=1, start_timeout=30.0)
+    bridge.pub_surface_block = _Capture()
+    model = bridge.model
+    fleet = FleetStepper(model.fleet, model.structure.nm, model.profile)
+    K, n = bridge.K, model.fleet.n_axles
+    x = np.array([fleet.kinematics(k * model.dt)[0] for k in range(K + 1)])
+    xd = np.array([fleet.kinematics(k * model.dt)[1] for k in range(K + 1)])
+    f = np.full((K + 1, n), np.nan)
+    f[0] = model.fleet.static_loads
+    bridge._on_axles_block(eb.encode_axles(0, np.arange(n), x, xd, f, 1))   # before any _poll
+    assert bridge.proto.state == 'registering'          # no /vbi/steps reader yet
+    assert bridge.pub_surface_block.sent == []
+
+
 def test_bridge_node_wires_the_exchange_and_reports_its_state(twin_node):
     """Decode -> protocol machine -> publish, in memory: registration, a surface, the status."""
     from std_msgs.msg import Float64MultiArray

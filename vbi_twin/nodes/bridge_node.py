@@ -84,6 +84,7 @@ class BridgeNode(TwinNode):
         limits = bs.Limits(s['truck_timeout'], s['truck_wait_limit'], s['start_timeout'],
                            s['rate'] if self.realtime else 0.0)
         self.proto = bs.BridgeProtocol.for_model(model, self.K, limits, time.perf_counter())
+        self.proto.readers_ready = False    # until the readers waited for are matched
         self.index = m.AxleIndex(model.fleet)
         self.ids, self.names = self.index.ids, list(model.fleet.names)
         self._groups: Dict[bytes, m.AxleGroup] = {}
@@ -116,6 +117,8 @@ class BridgeNode(TwinNode):
         except m.Rejected as err:
             self._act(self.proto.on_rejected, err)
             return
+        if self.proto.state == bs.REGISTERING:     # (the registration may complete now)
+            self.proto.readers_ready = self._readers_ready()
         self._act(self.proto.on_axles, blk)
 
     def _on_truck_status(self, st: m.DiagnosticStatus) -> None:
