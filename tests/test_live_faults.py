@@ -325,13 +325,10 @@ def test_finished_crossing_topics_are_latched(monitor):
         assert T.OFFERED_QOS[topic] == T.LATCHED_QOS, topic
 
 
-def test_bridge_node_waits_for_its_readers_even_when_the_trucks_register_first(twin_node):
-    """A registration that comes before the readers (the monitor) does not start the run."""
+def _registration(bridge):
+    """Return the truck's registration block: its state at t = 0, the first block's plan."""
     from vbi_twin.core.stepper import FleetStepper
     from vbi_twin.nodes import exchange_block as eb
-    cfg = VbiConfig()
-    bridge = twin_node('bridge_node', BRIDGE, cfg, wait_for_subscribers=1, start_timeout=30.0)
-    bridge.pub_surface_block = _Capture()
     model = bridge.model
     fleet = FleetStepper(model.fleet, model.structure.nm, model.profile)
     K, n = bridge.K, model.fleet.n_axles
@@ -339,7 +336,15 @@ def test_bridge_node_waits_for_its_readers_even_when_the_trucks_register_first(t
     xd = np.array([fleet.kinematics(k * model.dt)[1] for k in range(K + 1)])
     f = np.full((K + 1, n), np.nan)
     f[0] = model.fleet.static_loads
-    bridge._on_axles_block(eb.encode_axles(0, np.arange(n), x, xd, f, 1))   # before any _poll
+    return eb.encode_axles(0, np.arange(n), x, xd, f, 1)
+
+
+def test_bridge_node_waits_for_its_readers_even_when_the_trucks_register_first(twin_node):
+    """A registration that comes before the readers (the monitor) does not start the run."""
+    cfg = VbiConfig()
+    bridge = twin_node('bridge_node', BRIDGE, cfg, wait_for_subscribers=1, start_timeout=30.0)
+    bridge.pub_surface_block = _Capture()
+    bridge._on_axles_block(_registration(bridge))   # before any _poll
     assert bridge.proto.state == 'registering'          # no /vbi/steps reader yet
     assert bridge.pub_surface_block.sent == []
 
@@ -347,7 +352,6 @@ def test_bridge_node_waits_for_its_readers_even_when_the_trucks_register_first(t
 def test_bridge_node_wires_the_exchange_and_reports_its_state(twin_node):
     """Decode -> protocol machine -> publish, in memory: registration, a surface, the status."""
     from std_msgs.msg import Float64MultiArray
-    from vbi_twin.core.stepper import FleetStepper
     from vbi_twin.nodes import exchange_block as eb
     cfg = VbiConfig()
     bridge = twin_node('bridge_node', BRIDGE, cfg, start_timeout=0.5)
@@ -358,13 +362,8 @@ def test_bridge_node_wires_the_exchange_and_reports_its_state(twin_node):
     states = [{kv.key: kv.value for kv in st.values} for st in bridge.pub_status.sent]
     assert states[-1]['state'] == 'registering'
     # a registration: the state at t = 0 and the kinematics of the first block
-    fleet = FleetStepper(model.fleet, model.structure.nm, model.profile)
     K, n = bridge.K, model.fleet.n_axles
-    x = np.array([fleet.kinematics(k * model.dt)[0] for k in range(K + 1)])
-    xd = np.array([fleet.kinematics(k * model.dt)[1] for k in range(K + 1)])
-    f = np.full((K + 1, n), np.nan)
-    f[0] = model.fleet.static_loads
-    bridge._on_axles_block(eb.encode_axles(0, np.arange(n), x, xd, f, 1))
+    bridge._on_axles_block(_registration(bridge))
     bridge._on_axles_block(Float64MultiArray(data=[1.0, 2.0]))        # malformed: counted
     bridge._poll()
     states = [{kv.key: kv.value for kv in st.values} for st in bridge.pub_status.sent]
