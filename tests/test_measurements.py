@@ -191,6 +191,28 @@ def test_mcap_without_the_topic_or_no_mcap_is_a_config_error(tmp_path):
         read_measurements(tmp_path / 'missing.mcap', SENSORS)
 
 
+def test_mcap_measurement_topic_of_a_namespaced_twin(tmp_path):
+    msgs = [(0.0, ['d'], [1.0]), (0.01, ['d'], [1.5])]
+    m = read_measurements(_mcap(tmp_path / 'a.mcap', msgs, topic='/a/b/vbi/measurements'),
+                          SENSORS)
+    assert list(m.t) == [0.0, 0.01] and list(m.values['d']) == [1.0, 1.5]
+    assert m.skipped == 0
+    # a name that only ends like the topic is no namespace of it
+    with pytest.raises(ConfigError, match='configured sensor'):
+        read_measurements(_mcap(tmp_path / 'b.mcap', msgs, topic='/a/xvbi/measurements'),
+                          SENSORS)
+    # two twins in one file: which one is meant cannot be told
+    from vbi_twin.cdr import JointStateLayout
+    from vbi_twin.io.mcap_rosbag2 import Rosbag2McapWriter
+    path = tmp_path / 'two.mcap'
+    with Rosbag2McapWriter(path) as w:
+        for i, topic in enumerate(('/a/vbi/measurements', '/b/vbi/measurements')):
+            w.add_topic(topic, 'sensor_msgs/msg/JointState')
+            w.write(topic, JointStateLayout(['d']).encode(i, 1e-9, np.array([1.0])), i)
+    with pytest.raises(ConfigError, match='/a/vbi/measurements and /b/vbi/measurements'):
+        read_measurements(path, SENSORS)
+
+
 def test_any_finite_values_round_trip_bit_for_bit(tmp_path_factory):
     from hypothesis import given, settings, strategies as st
     finite = st.floats(allow_nan=False, allow_infinity=False, width=64)

@@ -10,6 +10,10 @@ published apart).  Rejected, each logged and counted in
 fewer positions than names or a stamp before the previous message's (the message), a name
 that is no configured sensor (once per name), a non-finite value (the value).  A file that is
 no MCAP, or holds no usable value on the topic, is a :class:`~vbi_twin.core.errors.ConfigError`.
+
+A twin launched in a namespace (``launch --namespace a``) records ``/a/vbi/measurements``: the
+topic is found under one namespace as well; a file with the topic under several namespaces
+is refused (naming them), since which twin's sensors are meant cannot be told.
 """
 
 from __future__ import annotations
@@ -17,7 +21,7 @@ from __future__ import annotations
 import logging
 import math
 from pathlib import Path
-from typing import Dict, List, Union
+from typing import Dict, Iterator, List, Union
 
 import numpy as np
 
@@ -25,7 +29,7 @@ from vbi_twin import topics as tp
 from vbi_twin.cdr import CdrError, JointStateReader
 from vbi_twin.core.errors import ConfigError
 from vbi_twin.core.sensors import Measurements, SensorsConfig
-from vbi_twin.io.mcap_rosbag2 import McapError, stream_messages
+from vbi_twin.io.mcap_rosbag2 import McapError, RecordedMessage, stream_messages
 
 _LOG = logging.getLogger(__name__)
 
@@ -33,6 +37,40 @@ _LOG = logging.getLogger(__name__)
 LOG_FIRST = 20
 
 __all__ = ['read_mcap']
+
+
+def _namespaced(name: str, topic: str) -> bool:
+    """Return whether ``name`` is ``topic`` or ``topic`` under a legal namespace."""
+    if name == topic:
+        return True
+    if not name.endswith(topic):
+        return False
+    try:
+        tp.check_namespace(name[:-len(topic)])
+    except ValueError:
+        return False
+    return True
+
+
+def _topic_messages(path: Union[str, Path], topic: str) -> Iterator[RecordedMessage]:
+    """
+    Yield the messages of ``topic``, or of it under the one namespace that has it.
+
+    Raises
+    ------
+    ConfigError
+        When ``topic`` is recorded under more than one namespace.
+
+    """
+    found = ''
+    for msg in stream_messages(path):
+        if msg.topic != found and _namespaced(msg.topic, topic):
+            if found:
+                raise ConfigError('measurements', str(path), f'one twin\'s {topic} (found '
+                                  f'{found} and {msg.topic}: record one twin per file)')
+            found = msg.topic
+        if found and msg.topic == found:
+            yield msg
 
 
 def read_mcap(path: Union[str, Path], sensors: SensorsConfig,
@@ -47,7 +85,8 @@ def read_mcap(path: Union[str, Path], sensors: SensorsConfig,
     sensors : SensorsConfig
         The configured sensors.
     topic : str
-        The measurement topic (default :data:`vbi_twin.topics.MEASUREMENTS`).
+        The measurement topic (default :data:`vbi_twin.topics.MEASUREMENTS`), also found
+        under one namespace (``/a/vbi/measurements``).
 
     Returns
     -------
@@ -75,7 +114,7 @@ def read_mcap(path: Union[str, Path], sensors: SensorsConfig,
     times: List[float] = []
     rows: List[Dict[str, float]] = []
     try:
-        for i, msg in enumerate(stream_messages(path, [topic]), start=1):
+        for i, msg in enumerate(_topic_messages(path, topic), start=1):
             where = f'message {i}'
             try:
                 js = reader.decode(msg.data)
