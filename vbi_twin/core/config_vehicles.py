@@ -79,6 +79,11 @@ class AxleConfig:
 #: Keys of a custom rigid-body vehicle's bodies and hinges (``model: custom``).
 CUSTOM_KEYS = ('body_masses', 'body_inertias', 'body_positions', 'body_fronts', 'body_rears',
                'hinges', 'axle_bodies')
+#: Keys of the walking beams of a rigid-body vehicle (:mod:`vbi_twin.core.vehicle_models.beams`).
+BEAM_KEYS = ('beam_axles', 'beam_pivots', 'beam_masses', 'beam_inertias', 'beam_stiffness',
+             'beam_damping')
+#: Models that take walking beams.
+BEAM_MODELS = ('rigid_truck', 'tractor_semitrailer', 'custom')
 
 
 @dataclass(frozen=True)
@@ -128,6 +133,18 @@ class VehicleConfig:
         axle), one per pair of bodies.
     axle_bodies : tuple of int
         ``model: custom``: the body carrying each axle.
+    beam_axles : tuple of int
+        Walking beams (models ``rigid_truck``, ``tractor_semitrailer``, ``custom``;
+        :mod:`vbi_twin.core.vehicle_models.beams`): the two consecutive axle indices (from 0,
+        front first) of each beam, flat (``[1, 2, 3, 4]``: two beams).
+    beam_pivots : tuple of float
+        Pivot of each beam (m behind the front axle), strictly between its axles; empty:
+        midway.
+    beam_masses, beam_inertias : tuple of float
+        Mass (kg) and pitch inertia about the pivot (kg m^2) of each beam, > 0.
+    beam_stiffness, beam_damping : tuple of float
+        The suspension of each beam's group (N/m, N s/m) between the body and the pivot;
+        empty: the sum of its axles' ``stiffness`` / ``damping``.
 
     """
 
@@ -150,6 +167,12 @@ class VehicleConfig:
     body_rears: Tuple[float, ...] = ()
     hinges: Tuple[float, ...] = ()
     axle_bodies: Tuple[int, ...] = ()
+    beam_axles: Tuple[int, ...] = ()
+    beam_pivots: Tuple[float, ...] = ()
+    beam_masses: Tuple[float, ...] = ()
+    beam_inertias: Tuple[float, ...] = ()
+    beam_stiffness: Tuple[float, ...] = ()
+    beam_damping: Tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
         check_fields('vehicle', self, ('preset', 'speed', 'entry_time', 'tyres', 'model',
@@ -192,3 +215,26 @@ class VehicleConfig:
             key = next(k for k in CUSTOM_KEYS if getattr(self, k))
             raise ConfigError(f'vehicle.{key}', getattr(self, key),
                               'unset unless model is custom')
+        self._check_beams()
+
+    def _check_beams(self) -> None:
+        """Refuse walking beams that no model of this vehicle holds (their keys named)."""
+        for key in BEAM_KEYS:
+            value = getattr(self, key)
+            if isinstance(value, list):
+                object.__setattr__(self, key, tuple(value))
+            if getattr(self, key):
+                check(f'vehicle.{key}', getattr(self, key))
+        if not self.beam_axles:
+            key = next((k for k in BEAM_KEYS if getattr(self, k)), None)
+            if key is not None:
+                raise ConfigError(f'vehicle.{key}', getattr(self, key),
+                                  'unset without walking beams (beam_axles)')
+            return
+        if self.model not in BEAM_MODELS:
+            raise ConfigError('vehicle.beam_axles', self.beam_axles,
+                              f'unset for model {self.model} (walking beams need a rigid-body '
+                              f'model: {", ".join(BEAM_MODELS)})')
+        from vbi_twin.core.vehicle_models import of_vehicle
+        from vbi_twin.core.vehicles import vehicle_axles
+        of_vehicle(self, vehicle_axles(self))     # the model's checks (statics, bodies)

@@ -77,11 +77,22 @@ def _role_tyre(axle: AxleConfig, role: str, fill: bool) -> AxleConfig:
 
 def vehicle_axles(v: VehicleConfig, tyres: bool = False) -> Tuple[AxleConfig, ...]:
     """
-    Axles of a vehicle after applying its preset and its tyres.
+    Axles of a vehicle after applying its preset, its tyres and its walking beams.
 
     ``tyres`` (the solver-wide switch) or ``v.tyres`` put every interacting axle on a tyre;
-    an axle with its own ``tyre_stiffness`` keeps it (module docstring: typical tyres).
+    an axle with its own ``tyre_stiffness`` keeps it (module docstring: typical tyres).  The
+    axles of a walking beam carry their shares of the beam's group
+    (:func:`vbi_twin.core.vehicle_models.build.with_beams`).
     """
+    axles = _preset_axles(v, tyres)
+    if not v.beam_axles:
+        return axles
+    from vbi_twin.core.vehicle_models.build import with_beams
+    return with_beams(v, axles)
+
+
+def _preset_axles(v: VehicleConfig, tyres: bool) -> Tuple[AxleConfig, ...]:
+    """Axles of a vehicle after applying its preset and its tyres (:func:`vehicle_axles`)."""
     fill = (tyres or v.tyres or v.model == 'quarter_car') and v.preset != 'moving_force'
     if v.preset == 'hl93':
         if not fill:
@@ -90,7 +101,11 @@ def vehicle_axles(v: VehicleConfig, tyres: bool = False) -> Tuple[AxleConfig, ..
                      for a, (k, c) in zip(HL93_AXLES, HL93_TYRES))
     if v.preset == 'class9':
         from vbi_twin.core.vehicle_models.presets import CLASS9
-        return CLASS9.axles(tyres=fill)
+        axles = CLASS9.axles(tyres=fill)
+        if v.beam_axles and v.model == 'tractor_semitrailer':
+            from vbi_twin.core.vehicle_models.beams import beams_of
+            axles = CLASS9.axles(tyres=fill, beams=beams_of(v, axles))
+        return axles
     if v.preset == 'moving_force':
         return tuple(AxleConfig(**{**a.__dict__, 'interaction': False}) for a in v.axles)
     axles = v.axles
@@ -183,19 +198,9 @@ def rest_state(fleet: Fleet, profile: ProfileArrays) -> np.ndarray:
     if veh.shape[1] > vehicle_models.GROUP:
         for j0 in np.flatnonzero((veh[:, vehicle_models.GROUP] > 0.0)
                                  & (veh[:, vehicle_models.GROUP + 1] == 0.0)):
-            z[j0:j0 + int(veh[j0, vehicle_models.GROUP + 2]), 0] = _rest_bodies(veh, z, j0)
+            z[j0:j0 + int(veh[j0, vehicle_models.GROUP + 2]), 0] = \
+                vehicle_models.rest_bodies(veh, z, j0)
     return z
-
-
-def _rest_bodies(veh: np.ndarray, z: np.ndarray, j0: int) -> np.ndarray:
-    """Bodies above the axles of the rigid-body vehicle at row ``j0`` at rest on its wheels."""
-    g = vehicle_models.GROUP
-    n, nf = int(veh[j0, g + 2]), int(veh[j0, g + 3])
-    rows = slice(j0, j0 + n)
-    a = veh[rows, g + 4:g + 4 + nf]
-    k = veh[rows, 2]
-    q = np.linalg.solve(a.T @ (k[:, None] * a), a.T @ (k * z[rows, 3]))
-    return a @ q
 
 
 def build_fleet(vehicles: Sequence[VehicleConfig], corridor_length: float,

@@ -17,11 +17,13 @@ from vbi_twin.core.errors import ConfigError
 from vbi_twin.core.vehicle_models.bodies import Body, RigidVehicle
 from vbi_twin.core.vehicle_models.build import build, MODELS, of_vehicle
 from vbi_twin.core.vehicle_models.readout import body_readout
+from vbi_twin.core.vehicle_models.beam_kernel import AP_COL, BEAM
+from vbi_twin.core.vehicle_models.beams import WalkingBeam
 from vbi_twin.core.vehicle_models.kernel import (A_COL, GROUP, group_step, M_COL, NF_MAX,
                                                  P_COL, WIDE_COLUMNS)
 
 __all__ = ['Body', 'RigidVehicle', 'build', 'MODELS', 'of_vehicle', 'group_step', 'pack', 'GROUP',
-           'WIDE_COLUMNS', 'not_batched_reason', 'body_readout']
+           'WIDE_COLUMNS', 'not_batched_reason', 'body_readout', 'WalkingBeam', 'rest_bodies']
 
 
 def pack(vehicle: RigidVehicle) -> np.ndarray:
@@ -44,7 +46,45 @@ def pack(vehicle: RigidVehicle) -> np.ndarray:
         out[r, P_COL - GROUP:P_COL - GROUP + nf] = p[:, r]
         if r < nf:
             out[r, M_COL - GROUP:M_COL - GROUP + nf] = m[r]
+    for bm in vehicle.beams:
+        b = BEAM - GROUP
+        for r, d in enumerate(bm.levers(vehicle.offsets)):
+            out[bm.first + r, b:b + 3] = (1.0, r, d)
+        mb = bm.mass_matrix(vehicle.offsets, vehicle.wheel_mass)
+        out[bm.first, b + 3:b + 8] = (bm.stiffness, bm.damping, mb[0, 0], mb[0, 1], mb[1, 1])
+        ap = vehicle.body_map(bm.pivot, vehicle.axle_body[bm.first])
+        out[bm.first, AP_COL - GROUP:AP_COL - GROUP + nf] = ap
     return out
+
+
+def rest_bodies(veh: np.ndarray, z: np.ndarray, j0: int) -> np.ndarray:
+    """
+    Bodies above the axles of the rigid-body vehicle at row ``j0`` at rest on its wheels.
+
+    The bodies' displacements ``A q`` (n,) with ``q`` the least-squares rest of the supports'
+    springs on the wheel displacements ``z[:, 3]`` (a beam's on its pivot's).
+    """
+    n, nf = int(veh[j0, GROUP + 2]), int(veh[j0, GROUP + 3])
+    rows = slice(j0, j0 + n)
+    a = veh[rows, A_COL:A_COL + nf]
+    k = veh[rows, 2]
+    if veh.shape[1] <= BEAM or not np.any(veh[rows, BEAM] > 0.0):
+        q = np.linalg.solve(a.T @ (k[:, None] * a), a.T @ (k * z[rows, 3]))
+        return a @ q
+    s, ks, w = [], [], []
+    for j in range(j0, j0 + n):
+        if veh[j, BEAM] == 0.0:
+            s.append(veh[j, A_COL:A_COL + nf])
+            ks.append(veh[j, 2])
+            w.append(z[j, 3])
+        elif veh[j, BEAM + 1] == 0.0:
+            d1, d2 = veh[j, BEAM + 2], veh[j + 1, BEAM + 2]
+            s.append(veh[j, AP_COL:AP_COL + nf])
+            ks.append(veh[j, BEAM + 3])
+            w.append((z[j, 3] * d2 - z[j + 1, 3] * d1) / (d2 - d1))
+    sm, km = np.array(s), np.array(ks)
+    q = np.linalg.solve(sm.T @ (km[:, None] * sm), sm.T @ (km * np.array(w)))
+    return a @ q
 
 
 def not_batched_reason(models: object) -> Optional[str]:

@@ -19,6 +19,13 @@ surface ``s_i`` (no-jump contact).  The equations of motion in ``q``::
 
 and the contact force of axle ``i`` (N, compression +) is
 ``W_i + m_w,i s_i'' + k_i (s_i - y_i) + c_i (s_i' - y_i')`` with ``W_i`` its static load.
+
+Walking beams (:mod:`vbi_twin.core.vehicle_models.beams`) replace the suspensions of their two
+axles by one suspension at the pivot: the body is then held by its *supports*, the
+suspensions of the axles on no beam and those of the beams, ``S q`` being the body
+displacements at the supports (``S``: the rows of ``A`` of the axles on no beam and the body
+map at each pivot).  On a fixed road (no-jump wheels, beams held by the road) the stiffness
+is ``K = S^T K_s S``.
 """
 
 from __future__ import annotations
@@ -29,6 +36,7 @@ from typing import Tuple
 import numpy as np
 
 from vbi_twin.core.errors import ConfigError
+from vbi_twin.core.vehicle_models.beams import WalkingBeam
 
 
 @dataclass(frozen=True)
@@ -78,6 +86,8 @@ class RigidVehicle:
         Suspension ``k_i`` (N/m) and ``c_i`` (N s/m) of each axle.
     wheel_mass : tuple of float
         Unsprung mass of each axle (kg).
+    beams : tuple of WalkingBeam
+        Walking beams (their axles' ``stiffness`` and ``damping`` are not used).
 
     """
 
@@ -88,6 +98,7 @@ class RigidVehicle:
     stiffness: Tuple[float, ...]
     damping: Tuple[float, ...]
     wheel_mass: Tuple[float, ...]
+    beams: Tuple[WalkingBeam, ...] = ()
 
     def __post_init__(self) -> None:
         nb, n = len(self.bodies), len(self.offsets)
@@ -105,12 +116,72 @@ class RigidVehicle:
                                   f'a point of body {i} or body {i + 1} (between '
                                   f'{min(e[0] for e in ends):g} and '
                                   f'{max(e[1] for e in ends):g} m)')
+        self._check_beams()
         if self.n_free > n:
             raise ConfigError('vehicle.axles', n, f'at least {self.n_free} axles (one per '
                               'free bounce/pitch coordinate) on these bodies')
-        if np.linalg.matrix_rank(self.axle_map()) < self.n_free:
+        if self.n_free > len(self._support_points()):
+            raise ConfigError('vehicle.beam_axles', [i for b in self.beams for i in b.axles],
+                              f'at least {self.n_free} supports (axles on no beam and walking '
+                              'beams, one per free bounce/pitch coordinate) on these bodies')
+        if np.linalg.matrix_rank(self.support_map()[0]) < self.n_free:
             raise ConfigError('vehicle.axles', self.offsets,
                               'axles that hold every body (a body on one axle pitches freely)')
+
+    def _check_beams(self) -> None:
+        """Refuse beams whose axles are not two consecutive axles of one body."""
+        used = [i for bm in self.beams for i in bm.axles]
+        if len(set(used)) != len(used) or any(i not in range(self.n_axles) for i in used):
+            raise ConfigError('vehicle.beam_axles', used, 'pairs of consecutive axles, each '
+                              'axle on one beam at most')
+        for bm in self.beams:
+            i, j = bm.axles
+            if self.axle_body[i] != self.axle_body[j]:
+                raise ConfigError('vehicle.beam_axles', [i, j],
+                                  f'axles of one body (axle {i} is on body '
+                                  f'{self.axle_body[i]}, axle {j} on body {self.axle_body[j]})')
+            if not self.offsets[i] < bm.pivot < self.offsets[j]:
+                raise ConfigError('vehicle.beam_pivots', bm.pivot,
+                                  f'a pivot between the beam\'s axles ({self.offsets[i]:g} and '
+                                  f'{self.offsets[j]:g} m, open)')
+
+    def beam_of(self) -> Tuple[int, ...]:
+        """Index of the beam of each axle (-1: on no beam)."""
+        out = [-1] * self.n_axles
+        for b, bm in enumerate(self.beams):
+            for i in bm.axles:
+                out[i] = b
+        return tuple(out)
+
+    def _support_points(self) -> list:
+        """``(x, body, k, c, beam)`` of each support, in axle order (beam: index or -1)."""
+        beam = self.beam_of()
+        out = []
+        for i, (x, b) in enumerate(zip(self.offsets, self.axle_body)):
+            if beam[i] < 0:
+                out.append((x, b, self.stiffness[i], self.damping[i], -1))
+            elif self.beams[beam[i]].first == i:
+                bm = self.beams[beam[i]]
+                out.append((bm.pivot, b, bm.stiffness, bm.damping, beam[i]))
+        return out
+
+    def body_map(self, x: float, b: int) -> np.ndarray:
+        """Return the row (n_free,) of the displacement of the point ``x`` of body ``b``."""
+        full = np.zeros(2 * len(self.bodies))
+        full[2 * b] = 1.0
+        full[2 * b + 1] = x - self.bodies[b].x_cg
+        return full @ self.constraint()
+
+    def support_map(self) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """
+        Return ``(S, k, c)``: the body displacements at the supports ``S q`` and their springs.
+
+        A support is the suspension of an axle on no beam or that of a walking beam (at its
+        pivot); without beams ``S = A``.
+        """
+        pts = self._support_points()
+        s = np.array([self.body_map(x, b) for x, b, _, _, _ in pts]).reshape(len(pts), -1)
+        return s, np.array([p[2] for p in pts]), np.array([p[3] for p in pts])
 
     def _extent(self, b: int) -> list:
         """Axle offsets, hinge offsets and the centre of mass of body ``b`` (m)."""
@@ -157,14 +228,20 @@ class RigidVehicle:
         return t.T @ (d[:, None] * t)
 
     def stiffness_matrix(self) -> np.ndarray:
-        """Return ``K = A^T K_s A`` (n_free, n_free) of the suspensions on a fixed road."""
-        a = self.axle_map()
-        return a.T @ (np.asarray(self.stiffness)[:, None] * a)
+        """Return ``K = S^T K_s S`` (n_free, n_free) of the suspensions on a fixed road."""
+        if not self.beams:
+            a = self.axle_map()
+            return a.T @ (np.asarray(self.stiffness)[:, None] * a)
+        s, k, _ = self.support_map()
+        return s.T @ (k[:, None] * s)
 
     def damping_matrix(self) -> np.ndarray:
-        """Return ``C = A^T C_s A`` (n_free, n_free) of the suspensions on a fixed road."""
-        a = self.axle_map()
-        return a.T @ (np.asarray(self.damping)[:, None] * a)
+        """Return ``C = S^T C_s S`` (n_free, n_free) of the suspensions on a fixed road."""
+        if not self.beams:
+            a = self.axle_map()
+            return a.T @ (np.asarray(self.damping)[:, None] * a)
+        s, _, c = self.support_map()
+        return s.T @ (c[:, None] * s)
 
     def gravity_load(self, gravity: float) -> np.ndarray:
         """Generalized weight ``T^T (m_b g, 0, ...)`` (n_free,) (N, N m), downward +."""
@@ -180,18 +257,35 @@ class RigidVehicle:
         """
         Return the static axle loads (N): suspension forces in equilibrium plus the wheels' weight.
 
-        With as many axles as free coordinates (statically determinate: lever rule and hinge
-        equilibrium) they are unique.  With more axles the split of the bodies' weight over
-        the suspensions is set by the suspensions' preload; this returns the split of springs
-        of equal free length (``K_s A q`` with ``K q = T^T G``).
+        With as many supports as free coordinates (statically determinate: lever rule and
+        hinge equilibrium) they are unique.  With more supports the split of the bodies'
+        weight over the suspensions is set by the suspensions' preload; this returns the split
+        of springs of equal free length (``K_s S q`` with ``K q = T^T G``).  A walking beam's
+        support force plus the beam's weight goes to its two axles by the lever rule.
         """
-        a = self.axle_map()
+        a, k, _ = self.support_map() if self.beams else (self.axle_map(), self.stiffness, None)
         if a.shape[0] == a.shape[1]:
             f = np.linalg.solve(a.T, self.gravity_load(gravity))
         else:
             q = np.linalg.solve(self.stiffness_matrix(), self.gravity_load(gravity))
-            f = np.asarray(self.stiffness) * (a @ q)
+            f = np.asarray(k) * (a @ q)
+        if self.beams:
+            f = self._axle_forces(f, gravity)
         return f + np.asarray(self.wheel_mass) * gravity
+
+    def _axle_forces(self, support: np.ndarray, gravity: float) -> np.ndarray:
+        """Per-axle loads above the wheels from the support forces (beams: lever rule)."""
+        out = np.zeros(self.n_axles)
+        for (_, _, _, _, b), fs in zip(self._support_points(), support):
+            if b < 0:
+                continue
+            bm = self.beams[b]
+            for i, lam in zip(bm.axles, bm.shares(self.offsets)):
+                out[i] = lam * (fs + bm.mass * gravity)
+        rest = [i for i, b in enumerate(self.beam_of()) if b < 0]
+        out[rest] = [fs for (_, _, _, _, b), fs in zip(self._support_points(), support)
+                     if b < 0]
+        return out
 
     def frequencies(self) -> np.ndarray:
         """Return the undamped eigenfrequencies in Hz on a fixed road, ascending."""

@@ -21,21 +21,31 @@ its axles and the kingpin, the tractor's the steer axle and the drive axles less
 share).  For a two-axle rigid truck this gives ``I = m a b``: two independent sprung masses.
 For the HL93 tractor-semitrailer with the hinge over the drive axle it gives the paper's three
 sprung masses back.
+
+Walking beams (:mod:`vbi_twin.core.vehicle_models.beams`): a beam's two axles are one support
+of the body at the pivot carrying their body loads less the beam's mass (the beam's weight
+then comes out of the axle loads, so the vehicle's mass and total load stay the axle list's).
+The rules above then hold with the supports in place of the axles, and the beam splits its
+axles' body loads by the lever rule about its pivot (:func:`with_beams`): pivoted at the
+centre of those loads, every axle keeps its load; pivoted midway, the two share it equally.
 """
 
 from __future__ import annotations
 
-from typing import Optional, Sequence, Tuple
+from dataclasses import replace
+from typing import Any, Optional, Sequence, Tuple
 
 from vbi_twin.core.config_vehicles import AxleConfig, VehicleConfig
 from vbi_twin.core.errors import ConfigError
+from vbi_twin.core.vehicle_models.beams import beams_of, WalkingBeam
 from vbi_twin.core.vehicle_models.bodies import Body, RigidVehicle
 
 MODELS = ('sprung_mass', 'quarter_car', 'rigid_truck', 'tractor_semitrailer', 'custom')
 
 
-def _body(points: Sequence[Tuple[float, float]], pitch_radius: Optional[float]) -> Body:
-    """Body carrying the point masses ``(x, m)`` (kg) at its supports."""
+def _body(points: Sequence[Tuple[float, float]], pitch_radius: Optional[float],
+          extent: Sequence[float] = ()) -> Body:
+    """Body carrying the point masses ``(x, m)`` (kg) at its supports (length over ``extent``)."""
     m = sum(p for _, p in points)
     if m <= 0.0:
         raise ConfigError('vehicle.kingpin_share', m, 'a split leaving each body a positive '
@@ -44,22 +54,48 @@ def _body(points: Sequence[Tuple[float, float]], pitch_radius: Optional[float]) 
     if pitch_radius is None:
         inertia = sum(p * (x - xc) ** 2 for x, p in points)
     else:
-        length = max(x for x, _ in points) - min(x for x, _ in points)
+        xs = [x for x, _ in points] + list(extent)
+        length = max(xs) - min(xs)
         inertia = m * (pitch_radius * length) ** 2
     return Body(mass=m, inertia=inertia, x_cg=xc)
 
 
-def rigid_truck(axles: Sequence[AxleConfig],
-                pitch_radius: Optional[float] = None) -> RigidVehicle:
+def _supports(axles: Sequence[AxleConfig], beams: Sequence[WalkingBeam],
+              idx: Sequence[int]) -> list:
+    """Point loads ``(x, m)`` of the supports among the axles ``idx`` (module docstring)."""
+    first = {b.first: b for b in beams}
+    second = {b.first + 1 for b in beams}
+    out = []
+    for i in idx:
+        if i in first:
+            bm = first[i]
+            m = axles[i].body_mass + axles[i + 1].body_mass - bm.mass
+            if not m > 0.0:
+                raise ConfigError('vehicle.beam_masses', bm.mass,
+                                  f'less than the body load of the axles {i} and {i + 1} it '
+                                  f'carries ({m + bm.mass:g} kg)')
+            out.append((bm.pivot, m))
+        elif i not in second:
+            out.append((axles[i].offset, axles[i].body_mass))
+    return out
+
+
+def rigid_truck(axles: Sequence[AxleConfig], pitch_radius: Optional[float] = None,
+                beams: Sequence[WalkingBeam] = ()) -> RigidVehicle:
     """One body over all the axles (module docstring)."""
     if len(axles) < 2:
         raise ConfigError('vehicle.axles', len(axles), 'at least 2 axles for a rigid truck')
-    body = _body([(a.offset, a.body_mass) for a in axles], pitch_radius)
+    points = _supports(axles, beams, range(len(axles)))
+    if len(points) < 2:
+        raise ConfigError('vehicle.beam_axles', [i for b in beams for i in b.axles],
+                          'at least 2 supports (axles on no beam and walking beams) for a '
+                          'rigid truck: a body on one beam alone pitches freely')
+    body = _body(points, pitch_radius, [a.offset for a in axles])
     return RigidVehicle(bodies=(body,), hinges=(), axle_body=(0,) * len(axles),
                         offsets=tuple(a.offset for a in axles),
                         stiffness=tuple(a.stiffness for a in axles),
                         damping=tuple(a.damping for a in axles),
-                        wheel_mass=tuple(a.wheel_mass for a in axles))
+                        wheel_mass=tuple(a.wheel_mass for a in axles), beams=tuple(beams))
 
 
 def tractor_axles(axles: Sequence[AxleConfig]) -> int:
@@ -70,12 +106,13 @@ def tractor_axles(axles: Sequence[AxleConfig]) -> int:
 
 
 def tractor_semitrailer(axles: Sequence[AxleConfig], hinge: Optional[float] = None,
-                        kingpin_share: float = 0.5,
-                        pitch_radius: Optional[float] = None) -> RigidVehicle:
+                        kingpin_share: float = 0.5, pitch_radius: Optional[float] = None,
+                        beams: Sequence[WalkingBeam] = ()) -> RigidVehicle:
     """
     Tractor and semitrailer joined at the fifth wheel (module docstring).
 
-    ``hinge`` (m behind the front axle) defaults to the centre of the drive group.
+    ``hinge`` (m behind the front axle) defaults to the centre of the drive group.  With
+    walking beams the drive group's load is that of its supports (the beams' pivots).
     """
     nt = tractor_axles(axles)
     if nt < 2 or nt >= len(axles):
@@ -90,15 +127,19 @@ def tractor_semitrailer(axles: Sequence[AxleConfig], hinge: Optional[float] = No
                           f'({axles[nt].offset:g} m)')
     if not 0.0 < kingpin_share < 1.0:
         raise ConfigError('vehicle.kingpin_share', kingpin_share, 'between 0 and 1 (open)')
-    h = kingpin_share * sum(a.body_mass for a in drive)
-    tractor = _body([(a.offset, a.body_mass) for a in axles[:nt]] + [(hinge, -h)], None)
-    trailer = _body([(hinge, h)] + [(a.offset, a.body_mass) for a in axles[nt:]],
-                    pitch_radius)
+    steer = _supports(axles, beams, range(1))
+    drive_pts = _supports(axles, beams, range(1, nt))
+    if not steer or not drive_pts:
+        raise ConfigError('vehicle.beam_axles', [i for b in beams for i in b.axles],
+                          'beams that leave the steer axle and the drive group apart')
+    h = kingpin_share * sum(m for _, m in drive_pts)
+    tractor = _body(steer + drive_pts + [(hinge, -h)], None)
+    trailer = _body([(hinge, h)] + _supports(axles, beams, range(nt, len(axles))),
+                    pitch_radius, [a.offset for a in axles[nt:]])
     if pitch_radius is None:
-        # lumped at the axles: the steer axle's load and the drive axles' loads less the
-        # kingpin share
-        pts = [(axles[0].offset, axles[0].body_mass)] + [
-            (a.offset, (1.0 - kingpin_share) * a.body_mass) for a in drive]
+        # lumped at the supports: the steer axle's load and the drive supports' loads less
+        # the kingpin share
+        pts = steer + [(x, (1.0 - kingpin_share) * m) for x, m in drive_pts]
         tractor = Body(tractor.mass, sum(p * (x - tractor.x_cg) ** 2 for x, p in pts),
                        tractor.x_cg)
     else:
@@ -109,7 +150,45 @@ def tractor_semitrailer(axles: Sequence[AxleConfig], hinge: Optional[float] = No
                         offsets=tuple(a.offset for a in axles),
                         stiffness=tuple(a.stiffness for a in axles),
                         damping=tuple(a.damping for a in axles),
-                        wheel_mass=tuple(a.wheel_mass for a in axles))
+                        wheel_mass=tuple(a.wheel_mass for a in axles), beams=tuple(beams))
+
+
+def built_from_axles(vehicle: VehicleConfig) -> bool:
+    """Whether the rigid-body model of ``vehicle`` is built from its axle list (:func:`build`)."""
+    from vbi_twin.core.vehicle_models.presets import RIGID_PRESETS
+    return vehicle.model in ('rigid_truck', 'tractor_semitrailer') and not (
+        vehicle.preset in RIGID_PRESETS and vehicle.model == 'tractor_semitrailer')
+
+
+def with_beams(vehicle: Any, axles: Sequence[AxleConfig]) -> Tuple[AxleConfig, ...]:
+    """
+    Return the axle list of a vehicle with walking beams, each beam's axles with their shares.
+
+    A beam's axles get the lever-rule shares (:meth:`WalkingBeam.shares`) of the group's
+    suspension as their ``stiffness`` and ``damping`` (which the kernel does not use: they
+    keep the per-axle time-step check meaningful) and, for a model built from axles, of
+    their body loads as their ``body_mass`` (module docstring).  Custom and preset models
+    have their body masses from their statics already.  Both axles of a beam ride on tyres
+    or both follow the road.
+    """
+    beams = beams_of(vehicle, axles)
+    offsets = [a.offset for a in axles]
+    built = built_from_axles(vehicle)
+    out = list(axles)
+    for bm in beams:
+        i, j = bm.axles
+        if axles[i].tyred != axles[j].tyred:
+            raise ConfigError('vehicle.axles.tyre_stiffness',
+                              [axles[i].tyre_stiffness, axles[j].tyre_stiffness],
+                              f'both axles of the walking beam on axles {i}, {j} on tyres, or '
+                              'neither')
+        mv = axles[i].body_mass + axles[j].body_mass
+        for k, lam in zip(bm.axles, bm.shares(offsets)):
+            kw = {'stiffness': lam * bm.stiffness, 'damping': lam * bm.damping}
+            if built:
+                kw['body_mass'] = lam * mv
+            out[k] = replace(out[k], **kw)
+    return tuple(out)
 
 
 def of_vehicle(vehicle: VehicleConfig, axles: Sequence[AxleConfig]) -> Optional[RigidVehicle]:
@@ -126,18 +205,23 @@ def of_vehicle(vehicle: VehicleConfig, axles: Sequence[AxleConfig]) -> Optional[
     if vehicle.model == 'custom':
         from vbi_twin.core.vehicle_models.custom import custom_vehicle
         return custom_vehicle(vehicle, axles)
+    beams = beams_of(vehicle, axles)
     preset = RIGID_PRESETS.get(vehicle.preset)
     if preset is not None and vehicle.model == 'tractor_semitrailer':
-        return preset.vehicle()
+        return replace(preset.vehicle(), beams=beams) if beams else preset.vehicle()
     return build(vehicle.model, axles, vehicle.hinge, vehicle.kingpin_share,
-                 vehicle.pitch_radius)
+                 vehicle.pitch_radius, beams)
 
 
 def build(model: str, axles: Sequence[AxleConfig], hinge: Optional[float] = None,
-          kingpin_share: float = 0.5,
-          pitch_radius: Optional[float] = None) -> Optional[RigidVehicle]:
+          kingpin_share: float = 0.5, pitch_radius: Optional[float] = None,
+          beams: Sequence[WalkingBeam] = ()) -> Optional[RigidVehicle]:
     """Return the rigid-body vehicle of ``model`` on ``axles`` (None for the per-axle models)."""
     if model in ('sprung_mass', 'quarter_car'):
+        if beams:
+            raise ConfigError('vehicle.beam_axles', [i for b in beams for i in b.axles],
+                              'unset unless the model is a rigid-body one (rigid_truck, '
+                              'tractor_semitrailer, custom)')
         return None
     if any(not a.interaction for a in axles):
         raise ConfigError('vehicle.model', model, 'sprung_mass for moving-force axles')
@@ -145,9 +229,9 @@ def build(model: str, axles: Sequence[AxleConfig], hinge: Optional[float] = None
         raise ConfigError('vehicle.axles.offset', [a.offset for a in axles],
                           'non-decreasing offsets for a rigid-body model')
     if model == 'rigid_truck':
-        return rigid_truck(axles, pitch_radius)
+        return rigid_truck(axles, pitch_radius, beams)
     if model == 'tractor_semitrailer':
-        return tractor_semitrailer(axles, hinge, kingpin_share, pitch_radius)
+        return tractor_semitrailer(axles, hinge, kingpin_share, pitch_radius, beams)
     if model == 'custom':
         raise ConfigError('vehicle.model', model, 'a model built from axles alone (custom '
                           'needs its bodies: vehicle_models.of_vehicle)')

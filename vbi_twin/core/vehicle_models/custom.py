@@ -74,14 +74,16 @@ def check_custom(v: Any) -> None:
 
 
 def custom_vehicle(v: Any, axles: Sequence[AxleConfig]) -> RigidVehicle:
-    """Return the rigid-body vehicle of a custom description on ``axles``."""
+    """Return the rigid-body vehicle of a custom description on ``axles`` (with its beams)."""
+    from vbi_twin.core.vehicle_models.beams import beams_of
     bodies = tuple(Body(mass=m, inertia=i, x_cg=x) for m, i, x in
                    zip(v.body_masses, v.body_inertias, v.body_positions))
     return RigidVehicle(bodies=bodies, hinges=tuple(v.hinges), axle_body=tuple(v.axle_bodies),
                         offsets=tuple(a.offset for a in axles),
                         stiffness=tuple(a.stiffness for a in axles),
                         damping=tuple(a.damping for a in axles),
-                        wheel_mass=tuple(a.wheel_mass for a in axles))
+                        wheel_mass=tuple(a.wheel_mass for a in axles),
+                        beams=beams_of(v, axles))
 
 
 def custom_axles(v: Any) -> Tuple[AxleConfig, ...]:

@@ -11,6 +11,7 @@ coordinates::
     A_COL .. A_COL + NF_MAX: row r of the axle map A (y = A q)
     P_COL ..: column r of P, a left inverse of A (q = P y)
     M_COL ..: row r of the mass matrix M (rows r < nf)
+    BEAM ..: the walking beams (:mod:`vbi_twin.core.vehicle_models.beam_kernel`)
 
 The vehicle state stays per axle: ``z[j, 0:3]`` are the displacement, velocity and
 acceleration of the body above axle ``j`` (``y = A q``), ``z[j, 3:6]`` the wheel, on the
@@ -19,6 +20,11 @@ Gaussian elimination (``nf <= NF_MAX``, at most a few dozen flops) and writes ``
 and the contact forces back on the axle rows.  The Newmark relations are linear, so the step
 in ``q`` is the step in ``y`` whenever ``A`` is invertible: a vehicle equivalent to
 independent sprung masses gives the sprung-mass step up to round-off.
+
+A walking beam's two rows add no suspension of their own: the beam, condensed onto the body
+point above its pivot (``y_p = a_p q``), adds ``a_p^T k_e a_p`` and ``a_p^T load`` to the
+system at its front row, as an axle's suspension (over a wheel on a tyre, or on the road) adds
+``A_r^T k_e A_r`` and ``A_r^T load`` at its row.
 """
 
 from __future__ import annotations
@@ -26,6 +32,8 @@ from __future__ import annotations
 import numpy as np
 
 from vbi_twin.core.jit import kernel
+from vbi_twin.core.vehicle_models import beam_kernel
+from vbi_twin.core.vehicle_models.beam_kernel import AP_COL, BEAM
 
 #: First column of the rigid-body part of ``veh``.
 GROUP = 8
@@ -34,8 +42,9 @@ NF_MAX = 6
 A_COL = GROUP + 4
 P_COL = A_COL + NF_MAX
 M_COL = P_COL + NF_MAX
+assert BEAM == M_COL + NF_MAX
 #: Columns of ``veh`` with rigid-body vehicles.
-WIDE_COLUMNS = M_COL + NF_MAX
+WIDE_COLUMNS = AP_COL + NF_MAX
 
 
 @kernel
@@ -72,9 +81,17 @@ def group_step(veh, z, surf, nm, f, z_out, j0):
             p = veh[j0 + r, P_COL + i]
             for c in range(3):
                 q[c, i] += p * z[j0 + r, c]
+    beams = veh.shape[1] > BEAM
     for r in range(n):
+        col = A_COL
+        if beams and veh[j0 + r, BEAM] > 0.0:
+            if veh[j0 + r, BEAM + 1] > 0.0:
+                continue
+            col = AP_COL
+            if veh[j0 + r, 6] > 0.0 and z.shape[1] < 6:
+                raise ValueError('an axle on a tyre needs the wheel state: z of 6 columns')
         for k in range(nf):
-            qy[r] += veh[j0 + r, A_COL + k] * (a1 * q[0, k] + a4 * q[1, k] + a5 * q[2, k])
+            qy[r] += veh[j0 + r, col + k] * (a1 * q[0, k] + a4 * q[1, k] + a5 * q[2, k])
     for _ in range(2 * n + 2):
         for i in range(nf):
             for k in range(nf):
@@ -86,21 +103,33 @@ def group_step(veh, z, surf, nm, f, z_out, j0):
                                                         + a3 * q[2, k])
         for r in range(n):
             jr = j0 + r
-            if has_tyres and veh[jr, 6] > 0.0:
+            col = A_COL
+            if beams and veh[jr, BEAM] > 0.0:
+                if veh[jr, BEAM + 1] > 0.0:
+                    continue
+                col = AP_COL
+                ke[r], load[r] = beam_kernel.terms(veh, z, surf, nm, jr, qy[r], on[r],
+                                                   on[r + 1])
+            elif has_tyres and veh[jr, 6] > 0.0:
                 ke[r], load[r] = _wheel_terms(veh, z, surf, nm, jr, qy[r], on[r])
             else:
                 ke[r] = veh[jr, 2] + a1 * veh[jr, 3]
                 load[r] = (veh[jr, 2] * surf[jr, 0] + veh[jr, 3] * surf[jr, 1]
                            + veh[jr, 3] * qy[r])
             for i in range(nf):
-                ai = veh[jr, A_COL + i]
+                ai = veh[jr, col + i]
                 mat[i, nf] += ai * load[r]
                 for k in range(nf):
-                    mat[i, k] += ai * ke[r] * veh[jr, A_COL + k]
+                    mat[i, k] += ai * ke[r] * veh[jr, col + k]
         _solve(mat, nf, q1)
         changed = False
         for r in range(n):
             jr = j0 + r
+            if beams and veh[jr, BEAM] > 0.0:
+                if veh[jr, BEAM + 1] == 0.0 and veh[jr, 6] > 0.0:
+                    changed = _beam_contact(veh, z, surf, nm, jr, qy[r], on, r, q1, nf) \
+                        or changed
+                continue
             y1[r] = 0.0
             for k in range(nf):
                 y1[r] += veh[jr, A_COL + k] * q1[0, k]
@@ -122,6 +151,16 @@ def group_step(veh, z, surf, nm, f, z_out, j0):
             for k in range(nf):
                 y += veh[jr, A_COL + k] * q1[c, k]
             z_out[jr, c] = y
+        if beams and veh[jr, BEAM] > 0.0:
+            if veh[jr, BEAM + 1] == 0.0:
+                yp = 0.0
+                ypd = 0.0
+                for k in range(nf):
+                    yp += veh[jr, AP_COL + k] * q1[0, k]
+                    ypd += veh[jr, AP_COL + k] * q1[1, k]
+                beam_kernel.finish(veh, z, surf, nm, f, z_out, jr, qy[r], on[r], on[r + 1],
+                                   yp, ypd)
+            continue
         if has_tyres and veh[jr, 6] > 0.0:
             if not wide or z.shape[1] < 6:
                 raise ValueError('an axle on a tyre needs the wheel state: z of 6 columns')
@@ -140,6 +179,22 @@ def group_step(veh, z, surf, nm, f, z_out, j0):
             z_out[jr, 3] = surf[jr, 0]
             z_out[jr, 4] = surf[jr, 1]
             z_out[jr, 5] = surf[jr, 2]
+
+
+@kernel
+def _beam_contact(veh, z, surf, nm, jr, qyp, on, r, q1, nf):
+    """Switch the contact states ``on[r], on[r + 1]`` of a beam's tyres that disagree."""
+    yp = 0.0
+    for k in range(nf):
+        yp += veh[jr, AP_COL + k] * q1[0, k]
+    u1, u2 = beam_kernel.tyred_points(veh, z, surf, nm, jr, qyp, on[r], on[r + 1], yp)
+    changed = False
+    for i in range(2):
+        ft = beam_kernel.tyre_force(veh, z, surf, nm, jr + i, u1 if i == 0 else u2)
+        if (on[r + i] > 0.0 and ft < 0.0) or (on[r + i] == 0.0 and ft > 0.0):
+            on[r + i] = 1.0 - on[r + i]
+            changed = True
+    return changed
 
 
 @kernel

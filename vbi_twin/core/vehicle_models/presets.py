@@ -19,10 +19,11 @@ static loads are the model's.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Tuple
+from dataclasses import dataclass, replace
+from typing import Sequence, Tuple
 
 from vbi_twin.core.config_vehicles import AxleConfig
+from vbi_twin.core.vehicle_models.beams import WalkingBeam
 from vbi_twin.core.vehicle_models.bodies import Body, RigidVehicle
 
 
@@ -64,15 +65,17 @@ class RigidPreset:
                             offsets=self.offsets, stiffness=self.stiffness,
                             damping=self.damping, wheel_mass=self.wheel_mass)
 
-    def axles(self, tyres: bool = False) -> Tuple[AxleConfig, ...]:
+    def axles(self, tyres: bool = False,
+              beams: Sequence[WalkingBeam] = ()) -> Tuple[AxleConfig, ...]:
         """
         Axle list of the preset: each axle's body mass is its static suspension load over g.
 
         With these body masses the bodies are in equilibrium under the suspensions' static
         loads (the kernel's preload), so the static axle loads are the model's (the split is
-        linear in g: it is computed with g = 1).
+        linear in g: it is computed with g = 1).  With walking ``beams`` the loads are those
+        of the preset on them.
         """
-        loads = self.vehicle().static_axle_loads(1.0)
+        loads = replace(self.vehicle(), beams=tuple(beams)).static_axle_loads(1.0)
         return tuple(AxleConfig(offset=x, body_mass=w - mw, wheel_mass=mw,
                                 stiffness=k, damping=c,
                                 tyre_stiffness=kt if tyres else 0.0,
