@@ -127,7 +127,9 @@ class VehicleConfig:
     body_masses, body_inertias, body_positions, body_fronts, body_rears : tuple of float
         ``model: custom`` (:mod:`vbi_twin.core.vehicle_models.custom`): per body, front to
         rear, its mass (kg), pitch inertia about its centre of mass (kg m^2), centre of mass,
-        front end and rear end (m behind the front axle).
+        front end and rear end (m behind the front axle).  ``body_inertias`` also sets the
+        pitch inertias of ``rigid_truck`` (1) and ``tractor_semitrailer`` (2) bodies built
+        from the axles (instead of ``pitch_radius`` or the lumped ones).
     hinges : tuple of float
         ``model: custom``: the hinge joining body ``i`` to body ``i + 1`` (m behind the front
         axle), one per pair of bodies.
@@ -193,7 +195,8 @@ class VehicleConfig:
                               'no tyre for preset moving_force (its axles are moving forces '
                               'without a wheel)')
         if self.preset == 'class9' and self.model == 'tractor_semitrailer':
-            for key, unset in (('hinge', None), ('kingpin_share', 0.5), ('pitch_radius', None)):
+            for key, unset in (('hinge', None), ('kingpin_share', 0.5), ('pitch_radius', None),
+                               ('body_inertias', ())):
                 if getattr(self, key) != unset:
                     raise ConfigError(f'vehicle.{key}', getattr(self, key),
                                       f'{unset} for preset class9 with model '
@@ -211,11 +214,28 @@ class VehicleConfig:
         if self.model == 'custom':
             from vbi_twin.core.vehicle_models.custom import check_custom
             check_custom(self)
-        elif any(getattr(self, key) for key in CUSTOM_KEYS):
-            key = next(k for k in CUSTOM_KEYS if getattr(self, k))
-            raise ConfigError(f'vehicle.{key}', getattr(self, key),
-                              'unset unless model is custom')
+        else:
+            self._check_built_inertias()
         self._check_beams()
+
+    def _check_built_inertias(self) -> None:
+        """Refuse custom keys on other models (``body_inertias``: rigid_truck, semitrailer)."""
+        built = self.model in ('rigid_truck', 'tractor_semitrailer')
+        key = next((k for k in CUSTOM_KEYS if getattr(self, k)
+                    and not (k == 'body_inertias' and built)), None)
+        if key is not None:
+            raise ConfigError(f'vehicle.{key}', getattr(self, key),
+                              'unset unless model is custom'
+                              + (' (body_inertias: custom, rigid_truck or tractor_semitrailer)'
+                                 if key == 'body_inertias' else ''))
+        if self.body_inertias:
+            if self.pitch_radius is not None:
+                raise ConfigError('vehicle.body_inertias', self.body_inertias,
+                                  'unset with pitch_radius (both give the pitch inertias)')
+            nb = 1 if self.model == 'rigid_truck' else 2
+            if len(self.body_inertias) != nb:
+                raise ConfigError('vehicle.body_inertias', self.body_inertias,
+                                  f'{nb} inertia(s), one per body of model {self.model}')
 
     def _check_beams(self) -> None:
         """Refuse walking beams that no model of this vehicle holds (their keys named)."""

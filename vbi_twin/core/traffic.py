@@ -41,12 +41,16 @@ Per FHWA vehicle class (:data:`CLASS_PRESETS`, classes 1-13): buses and trucks (
 roles above; motorcycles, passenger cars and light four-tyre single units (1-3) use the steer
 role for every axle (light single-tyre axles, whose closest HL93 analogue is the front axle).
 
-With ``model='rigid'`` (``--vehicle-model rigid`` of the feeds) the same axles go on rigid
-bodies by FHWA class (:func:`rigid_model_of`): single units (1-7) as one body, single-trailer
-trucks (8-10) as a tractor and a semitrailer hinged at the centre of the drive group; classes
+With ``model='rigid'`` (``--vehicle-model rigid`` of the feeds) the axles go on rigid bodies
+by FHWA class (:func:`rigid_model_of`): single units (1-7) as one body on the axles above
+(lumped pitch inertia: no rigid single-unit preset is sourced), single-trailer trucks (8-10)
+as a tractor and a semitrailer hinged at the centre of the drive group, their axles from the
+roles of the class 9 (2S3) preset (:data:`CLASS9_PRESET`: the same three dimensionless numbers
+of that preset's steer, drive and mean trailer axle) and their pitch inertias scaled from the
+preset's by mass and length squared (:mod:`vbi_twin.core.vehicle_models.scaling`); classes
 that no rule builds (multi-trailer 11-13, single-trailer records without a trailer group)
-raise the :class:`~vbi_twin.core.errors.ConfigError` that the feeds count and skip.  The axles
-are unchanged, so the static axle loads stay the record's.
+raise the :class:`~vbi_twin.core.errors.ConfigError` that the feeds count and skip.  Each axle
+still carries the record's load, so the static axle loads stay the record's.
 
 Entry: ``entry_time = record.time_s - t0``, ``speed = record.speed``, ``direction =
 record.direction`` (the readers derive it from the lane, see :mod:`vbi_twin.io.traffic`); the
@@ -68,7 +72,8 @@ from vbi_twin.core.vehicles import HL93_AXLES
 
 _LOG = logging.getLogger(__name__)
 
-__all__ = ['axle_roles', 'check_record', 'CLASS_PRESETS', 'ClassPreset', 'FT_M', 'GROUP_SPACING',
+__all__ = ['axle_roles', 'check_record', 'CLASS9_PRESET', 'CLASS_PRESETS', 'ClassPreset', 'FT_M',
+           'GROUP_SPACING',
            'HL93_ROLES', 'KMH_MS', 'LBF_N', 'LIMITS', 'MPH_MS', 'record_to_vehicle',
            'rigid_model_of', 'RoleParams', 'TrafficRecord', 'VEHICLE_MODELS',
            'vehicles_from_records']
@@ -165,6 +170,17 @@ def _light(name: str) -> ClassPreset:
     return ClassPreset(name, s, s, s)
 
 
+def _class9_preset() -> ClassPreset:
+    from vbi_twin.core.vehicle_models.scaling import role_axles
+    axles = role_axles()
+    return ClassPreset('single-trailer trucks scaled from the class 9 (2S3) preset',
+                       *(RoleParams.from_axle(axles[r]) for r in ('steer', 'drive', 'trailer')))
+
+
+#: Roles of the rigid-body rule of classes 8-10: the class 9 (2S3) preset's axles
+#: (:mod:`vbi_twin.core.vehicle_models.scaling`).
+CLASS9_PRESET = _class9_preset()
+
 #: Presets of FHWA vehicle classes 1-13 (FHWA 13-category scheme).
 CLASS_PRESETS: Dict[int, ClassPreset] = {
     1: _light('motorcycles'),
@@ -234,8 +250,9 @@ def record_to_vehicle(rec: TrafficRecord, *, t0: float = 0.0, start_gap: float =
         False makes every axle a moving constant force.
     model : str
         ``'sprung'``: independent sprung masses; ``'rigid'``: rigid bodies by the class rule
-        of :func:`rigid_model_of` (the same axles, so the same static axle loads; with
-        custom ``presets`` by the axle roles alone).
+        of :func:`rigid_model_of`, classes 8-10 with the class 9 preset's role suspensions
+        and scaled pitch inertias (module docstring; the same static axle loads; with custom
+        ``presets`` by the axle roles alone).
 
     Raises
     ------
@@ -248,7 +265,9 @@ def record_to_vehicle(rec: TrafficRecord, *, t0: float = 0.0, start_gap: float =
     if rec.vehicle_class not in presets:
         raise ConfigError('record.vehicle_class', rec.vehicle_class,
                           'a class with a preset: ' + ', '.join(str(c) for c in sorted(presets)))
-    preset = presets[rec.vehicle_class]
+    scaled = (model == 'rigid' and interaction and presets is CLASS_PRESETS
+              and rec.vehicle_class in SINGLE_TRAILER_CLASSES)
+    preset = CLASS9_PRESET if scaled else presets[rec.vehicle_class]
     roles = axle_roles(rec.axle_spacings)
     offsets = [0.0]
     for s in rec.axle_spacings:
@@ -259,12 +278,16 @@ def record_to_vehicle(rec: TrafficRecord, *, t0: float = 0.0, start_gap: float =
         raise ConfigError('vehicle_model', model, ' or '.join(repr(m) for m in VEHICLE_MODELS))
     kind = ('sprung_mass' if model == 'sprung' or not interaction
             else rigid_model_of(roles, rec.vehicle_class if presets is CLASS_PRESETS else None))
+    inertias: Tuple[float, ...] = ()
     if kind != 'sprung_mass':
         from vbi_twin.core.vehicle_models import build
-        build(kind, axles)      # refuse what no rule can build (a counted, skipped record)
+        body = build(kind, axles)   # refuse what no rule can build (a counted, skipped record)
+        if scaled and kind == 'tractor_semitrailer':
+            from vbi_twin.core.vehicle_models.scaling import scaled_inertias
+            inertias = scaled_inertias(body)
     return VehicleConfig(preset='custom', speed=rec.speed, entry_time=rec.time_s - t0,
                          direction=rec.direction, start_gap=start_gap, axles=axles,
-                         name=rec.name, model=kind)
+                         name=rec.name, model=kind, body_inertias=inertias)
 
 
 #: Vehicle models of a feed's records (``--vehicle-model``, the truck node's

@@ -210,13 +210,34 @@ def of_vehicle(vehicle: VehicleConfig, axles: Sequence[AxleConfig]) -> Optional[
     if preset is not None and vehicle.model == 'tractor_semitrailer':
         return replace(preset.vehicle(), beams=beams) if beams else preset.vehicle()
     return build(vehicle.model, axles, vehicle.hinge, vehicle.kingpin_share,
-                 vehicle.pitch_radius, beams)
+                 vehicle.pitch_radius, beams, vehicle.body_inertias)
 
 
 def build(model: str, axles: Sequence[AxleConfig], hinge: Optional[float] = None,
           kingpin_share: float = 0.5, pitch_radius: Optional[float] = None,
-          beams: Sequence[WalkingBeam] = ()) -> Optional[RigidVehicle]:
-    """Return the rigid-body vehicle of ``model`` on ``axles`` (None for the per-axle models)."""
+          beams: Sequence[WalkingBeam] = (),
+          inertias: Sequence[float] = ()) -> Optional[RigidVehicle]:
+    """
+    Return the rigid-body vehicle of ``model`` on ``axles`` (None for the per-axle models).
+
+    ``inertias`` (kg m^2, one per body, front to rear) replace the bodies' pitch inertias of
+    the rule (``pitch_radius`` or lumped); the masses and centres of mass stay the rule's.
+    """
+    out = _build(model, axles, hinge, kingpin_share, pitch_radius, beams)
+    if not inertias:
+        return out
+    if out is None or len(inertias) != len(out.bodies) or pitch_radius is not None:
+        raise ConfigError('vehicle.body_inertias', list(inertias),
+                          'unset' if out is None or pitch_radius is not None else
+                          f'{len(out.bodies)} inertias (one per body of {model})')
+    bodies = tuple(Body(b.mass, float(i), b.x_cg) for b, i in zip(out.bodies, inertias))
+    return replace(out, bodies=bodies)
+
+
+def _build(model: str, axles: Sequence[AxleConfig], hinge: Optional[float],
+           kingpin_share: float, pitch_radius: Optional[float],
+           beams: Sequence[WalkingBeam]) -> Optional[RigidVehicle]:
+    """Return the rigid-body vehicle of the rule of ``model`` (:func:`build`)."""
     if model in ('sprung_mass', 'quarter_car'):
         if beams:
             raise ConfigError('vehicle.beam_axles', [i for b in beams for i in b.axles],
