@@ -152,6 +152,49 @@ def test_sprung_records_and_single_units_keep_their_rule():
     assert isinstance(HL93_ROLES['steer'], RoleParams)
 
 
+def test_walking_beams_under_the_tandems_keep_the_record_loads():
+    """Beams on request: pivoted at the centre of their axles' body loads."""
+    beams = 0
+    for rec in RECORDS[:120]:
+        v = record_to_vehicle(rec, gravity=G, model='rigid', walking_beams=(400.0, 150.0))
+        loads = np.array(rec.axle_loads)
+        fleet = build_fleet([v], 100.0, G)
+        assert np.max(np.abs(fleet.static_loads / loads - 1.0)) <= 1e-9
+        assert _rest(fleet) <= 1e-9
+        roles = axle_roles(rec.axle_spacings)
+        tandems = [i for i in range(1, len(roles) - 1)
+                   if roles[i] != 'steer' and rec.axle_spacings[i] <= 96 * 0.0254
+                   and roles[i] == roles[i + 1]
+                   and rec.axle_spacings[i - 1] > 96 * 0.0254
+                   and (i + 1 == len(roles) - 1 or rec.axle_spacings[i + 1] > 96 * 0.0254)]
+        if rec.vehicle_class <= 7:
+            assert v.beam_axles == ()
+            continue
+        assert v.beam_axles[::2] == tuple(tandems)
+        beams += len(tandems)
+        model = of_vehicle(v, vehicle_axles(v))
+        assert len(model.beams) == len(tandems)
+        assert sum(b.mass for b in model.bodies) + 400.0 * len(tandems) == pytest.approx(
+            sum(a.body_mass for a in v.axles), rel=1e-12)
+    assert beams > 20
+    heavy = next(r for r in RECORDS if r.vehicle_class == 9 and len(r.axle_loads) == 5)
+    with pytest.raises(ConfigError, match=r'vehicle\.beam_masses'):
+        record_to_vehicle(heavy, gravity=G, model='rigid', walking_beams=(3e4, 150.0))
+
+
+def test_a_class9_record_on_walking_beams_crosses_the_case_study():
+    from vbi_twin.core.config import VbiConfig
+    from vbi_twin.core.simulate import simulate
+    rec = TrafficRecord(time_s=0.0, lane=1, speed=22.0, direction=1,
+                        axle_spacings=(5.2, 1.3, 9.6, 1.2),
+                        axle_loads=(52.1e3, 71.3e3, 70.8e3, 66.0e3, 64.2e3), vehicle_class=9)
+    v = record_to_vehicle(rec, gravity=G, model='rigid', walking_beams=(400.0, 150.0))
+    assert v.beam_axles == (1, 2, 3, 4)
+    res = simulate(VbiConfig(vehicles=(v,)))
+    assert np.allclose(res.contact_force[0], rec.axle_loads, rtol=1e-9)
+    assert np.isfinite(res.impact_factor) and 1.0 <= res.impact_factor < 1.5
+
+
 def test_body_inertias_of_built_models_are_checked():
     with pytest.raises(ConfigError, match=r'vehicle\.body_inertias'):
         VehicleConfig(model='tractor_semitrailer', body_inertias=(1e4,))

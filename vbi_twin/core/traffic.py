@@ -59,7 +59,7 @@ front axle starts ``start_gap`` before its corridor end, as for every vehicle.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 import logging
 import math
 from typing import Callable, Dict, Iterable, Iterator, Mapping, Optional, Tuple
@@ -68,7 +68,7 @@ from vbi_twin.core.config import AxleConfig, VehicleConfig
 from vbi_twin.core.errors import ConfigError
 from vbi_twin.core.records import (check_record, FT_M, KMH_MS, LBF_N, LIMITS, MPH_MS,
                                    TrafficRecord)
-from vbi_twin.core.vehicles import HL93_AXLES
+from vbi_twin.core.vehicles import HL93_AXLES, vehicle_axles
 
 _LOG = logging.getLogger(__name__)
 
@@ -229,7 +229,8 @@ def axle_roles(spacings: Tuple[float, ...], group_spacing: float = GROUP_SPACING
 def record_to_vehicle(rec: TrafficRecord, *, t0: float = 0.0, start_gap: float = 5.0,
                       gravity: float = 9.81,
                       presets: Optional[Mapping[int, ClassPreset]] = None,
-                      interaction: bool = True, model: str = 'sprung') -> VehicleConfig:
+                      interaction: bool = True, model: str = 'sprung',
+                      walking_beams: Optional[Tuple[float, float]] = None) -> VehicleConfig:
     """
     Turn a traffic record into a sprung-mass vehicle (the rule of the module docstring).
 
@@ -253,6 +254,11 @@ def record_to_vehicle(rec: TrafficRecord, *, t0: float = 0.0, start_gap: float =
         of :func:`rigid_model_of`, classes 8-10 with the class 9 preset's role suspensions
         and scaled pitch inertias (module docstring; the same static axle loads; with custom
         ``presets`` by the axle roles alone).
+    walking_beams : (float, float), optional
+        ``(mass kg, pitch inertia kg m^2)`` of a walking beam under every tandem (two-axle
+        drive or trailer group) of a single-trailer truck (classes 8-10) built as rigid bodies
+        (:func:`vbi_twin.core.vehicle_models.scaling.tandem_beams`; the static axle loads
+        stay the record's); None: no beams.
 
     Raises
     ------
@@ -278,16 +284,18 @@ def record_to_vehicle(rec: TrafficRecord, *, t0: float = 0.0, start_gap: float =
         raise ConfigError('vehicle_model', model, ' or '.join(repr(m) for m in VEHICLE_MODELS))
     kind = ('sprung_mass' if model == 'sprung' or not interaction
             else rigid_model_of(roles, rec.vehicle_class if presets is CLASS_PRESETS else None))
-    inertias: Tuple[float, ...] = ()
-    if kind != 'sprung_mass':
-        from vbi_twin.core.vehicle_models import build
-        body = build(kind, axles)   # refuse what no rule can build (a counted, skipped record)
-        if scaled and kind == 'tractor_semitrailer':
-            from vbi_twin.core.vehicle_models.scaling import scaled_inertias
-            inertias = scaled_inertias(body)
-    return VehicleConfig(preset='custom', speed=rec.speed, entry_time=rec.time_s - t0,
-                         direction=rec.direction, start_gap=start_gap, axles=axles,
-                         name=rec.name, model=kind, body_inertias=inertias)
+    v = VehicleConfig(preset='custom', speed=rec.speed, entry_time=rec.time_s - t0,
+                      direction=rec.direction, start_gap=start_gap, axles=axles,
+                      name=rec.name, model=kind)
+    if kind == 'sprung_mass':
+        return v
+    from vbi_twin.core.vehicle_models import build, of_vehicle, scaling
+    build(kind, axles)          # refuse what no rule can build (a counted, skipped record)
+    if not (scaled and kind == 'tractor_semitrailer'):
+        return v
+    if walking_beams is not None:
+        v = replace(v, **scaling.tandem_beams(axles, roles, *walking_beams))
+    return replace(v, body_inertias=scaling.scaled_inertias(of_vehicle(v, vehicle_axles(v))))
 
 
 #: Vehicle models of a feed's records (``--vehicle-model``, the truck node's

@@ -14,11 +14,16 @@ loads and lengths, so that its body frequencies stay the preset's:
   ``m`` the body's mass from the record's loads and ``L`` its length: the tractor's from the
   steer axle to the centre of its drive group, the semitrailer's from the hinge to the centre
   of its axle group (the preset's: 3.0 m and 9.05 m).
+
+Walking beams under the tandems (:func:`tandem_beams`, on request): every group of exactly two
+axles of the drive or trailer role goes on a beam of the given mass and inertia, pivoted at
+the centre of its two axles' body loads (so the beam's lever rule gives each axle its own
+load back), on the group suspension of the two axles' suspensions together.
 """
 
 from __future__ import annotations
 
-from typing import Dict, Optional, Tuple
+from typing import Any, Dict, Optional, Sequence, Tuple
 
 from vbi_twin.core.config_vehicles import AxleConfig
 from vbi_twin.core.errors import ConfigError
@@ -68,3 +73,33 @@ def scaled_inertias(model: RigidVehicle,
     lm, lr = lengths(model), lengths(reference)
     return tuple(br.inertia * (b.mass / br.mass) * (lb / lref) ** 2
                  for b, br, lb, lref in zip(model.bodies, reference.bodies, lm, lr))
+
+
+def tandem_beams(axles: Sequence[AxleConfig], roles: Sequence[str], mass: float,
+                 inertia: float) -> Dict[str, Any]:
+    """
+    Return the ``beam_*`` keys of walking beams under the tandems of ``axles`` (module docstring).
+
+    ``roles`` are the axle roles (:func:`vbi_twin.core.traffic.axle_roles`); ``mass`` (kg) and
+    ``inertia`` (kg m^2, about the pivot) are those of every beam.  No tandem: no keys.
+    """
+    from vbi_twin.core.traffic import GROUP_SPACING
+    groups = [[0]]
+    for i in range(1, len(axles)):
+        if axles[i].offset - axles[i - 1].offset > GROUP_SPACING:   # the traffic rule's groups
+            groups.append([i])
+        else:
+            groups[-1].append(i)
+    pairs, pivots = [], []
+    for g in groups:
+        if len(g) != 2 or roles[g[0]] == 'steer':
+            continue
+        a, b = axles[g[0]], axles[g[1]]
+        pairs += g
+        pivots.append((a.body_mass * a.offset + b.body_mass * b.offset)
+                      / (a.body_mass + b.body_mass))
+    if not pairs:
+        return {}
+    n = len(pivots)
+    return {'beam_axles': tuple(pairs), 'beam_pivots': tuple(pivots),
+            'beam_masses': (float(mass),) * n, 'beam_inertias': (float(inertia),) * n}
