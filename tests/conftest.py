@@ -70,11 +70,12 @@ def _destroy_test_nodes(request, monkeypatch):
 # --------------------------------------------------------------------------- test tiers
 #
 # Every test is in exactly one tier (markers registered in setup.cfg):
-#   unit         no ROS processes and no long second interpreter: codecs, config, core, readers;
-#                `make test-fast` (pytest -m unit)
+#   unit         no ROS processes, no child process, no run of more than a few seconds: the
+#                protocol machines, codecs, config, core, readers; `make test-fast` (pytest -m
+#                unit), under 90 s on two cores with a warm numba cache
 #   integration  launches of the nodes, a live DDS graph in the test process, Dask, OpenSees, the
-#                rerun binary and the headless viewer, the linters, long runs in a second
-#                interpreter
+#                rerun binary and the headless viewer, the linters, child processes (the CLI, a
+#                fresh interpreter, Node.js, process pools), whole studies and long runs
 # A test is in the integration tier when its file is listed in INTEGRATION_FILES or its
 # ``file::function`` in INTEGRATION_TESTS (every parametrization of that function), or when it
 # carries ``@pytest.mark.integration`` itself; every other test is a unit test. `make test` runs
@@ -82,6 +83,7 @@ def _destroy_test_nodes(request, monkeypatch):
 
 #: Test files (names under tests/) whose every test is an integration test.
 INTEGRATION_FILES = frozenset({
+    'test_mcap_crash.py',           # MCAP writers in child processes, killed and signalled
     'test_mcap_ros_record.py',      # rclpy.init: a live graph (publishers, the raw recorder)
     'test_nodes_faults.py',         # vbi-twin launch (three node processes), killed nodes
     'test_nodes_lockstep.py',       # vbi-twin launch, 1 and 2 trucks
@@ -93,6 +95,7 @@ INTEGRATION_FILES = frozenset({
     'test_rerun_screenshot.py',     # the native rerun viewer, headless (Vulkan software driver)
     'test_study_dask.py',           # a Dask LocalCluster
     'test_style.py',                # flake8 and pydocstyle over every source file
+    'test_traffic_stability.py',    # long periodic traffic streams, energy audits per crossing
 })
 
 #: Single integration tests (``file::function``) of files that are otherwise unit tests.
@@ -108,6 +111,37 @@ INTEGRATION_TESTS = frozenset({
     'test_study.py::test_serial_and_process_pool_give_identical_csvs',
     # a second interpreter that compiles every kernel into an empty numba cache
     'test_config_faults.py::test_first_crossing_reports_compilation_apart',
+    # the CLI in child processes, its output piped into a reader that goes away
+    'test_config_faults.py::test_closed_pipe_ends_quietly',
+    'test_config_faults.py::test_pipe_into_head',
+    # a fresh interpreter: what an import or the warm-up loads
+    'test_core_purity.py::test_importing_core_loads_no_middleware',
+    'test_drive.py::test_the_warm_up_loads_every_kernel_a_run_or_a_node_calls',
+    'test_monitor_side.py::test_the_monitor_side_runs_without_ros',
+    'test_study_plots.py::test_speed_figure_leaves_pyplot_and_the_backend_alone',
+    # the Node.js MCAP reader (tests/js) in a child process
+    'test_mcap_rosbag2.py::test_foxglove_typescript_reader_decodes_every_message',
+    'test_mcap_rosbag2.py::test_foxglove_reader_on_recovered_file',
+    'test_replay_resimulate.py::test_record_opens_in_to_rrd_and_foxglove',
+    # process pools
+    'test_fleet_traffic.py::test_processes_give_the_serial_bytes',
+    'test_study_figures.py::test_pool_draws_the_same_pngs_as_serial',
+    # whole studies and estimations through the CLI (every case, the figures)
+    'test_bwim_cli.py::test_feed_mode_prints_the_cost323_table',
+    'test_estimate_cli.py::test_json_has_the_documented_keys_and_recovers_the_truth',
+    'test_estimate_cli.py::test_mcmc_reports_posterior_quantiles_near_the_least_squares_fit',
+    'test_fleet_traffic.py::test_parquet_table_holds_the_csv_values',
+    'test_study.py::test_reduced_soil_modulus_study_end_to_end',
+    'test_study_settlement.py::test_tiny_settlement_study_end_to_end',
+    # long runs: many full crossings (convergence, statistics over seeds, whole studies twice)
+    'test_bwim_twin.py::test_speed_and_spacings_estimated_from_the_signals',
+    'test_estimate_recovery.py::test_95_percent_intervals_cover_the_truth_for_most_noise_seeds',
+    'test_mcap_to_rrd.py::test_to_rrd_does_not_depend_on_the_file_order',
+    'test_simulation.py::test_case_study_converges_in_dt_and_mesh',
+    'test_study.py::test_roughness_statistics',
+    'test_study_batch.py::test_batched_chunk_csv_is_byte_identical_to_one_by_one',
+    'test_tensionless_dynamic.py::test_iterated_coupling_with_contact',
+    'test_traffic_stream.py::test_memory_is_bounded_by_the_segment_length',
 })
 
 

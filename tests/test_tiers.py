@@ -79,3 +79,76 @@ def test_make_test_runs_both_tiers_and_test_fast_the_unit_tier():
     assert '$(UNIT)' in fast and 'integration' not in fast
     both = _recipe(makefile, 'test')
     assert both.index('$(UNIT)') < both.index('-m integration')
+
+
+#: Names whose use in a test (or in a helper of its file it calls) starts a child process.
+_SPAWNS = frozenset({'subprocess', 'ProcessPoolExecutor', 'multiprocessing', 'LocalCluster'})
+
+#: Unit tests whose child process takes milliseconds (``file::function``: why).
+_CHEAP_CHILDREN = {
+    'test_launch_faults.py::'
+    'test_run_dirs_of_launchers_that_are_gone_are_removed_at_the_next_start':
+        '/bin/true, for the pid of a process that is gone',
+}
+
+
+def _spawning_tests(path):
+    """Return the test functions of ``path`` that start a child process, directly or not."""
+    tree = ast.parse(path.read_text())
+    functions = {n.name: n for n in ast.walk(tree) if isinstance(n, ast.FunctionDef)}
+
+    def names(fn):
+        return {n.id for n in ast.walk(fn) if isinstance(n, ast.Name)} \
+            | {n.attr for n in ast.walk(fn) if isinstance(n, ast.Attribute)}
+
+    used = {name: names(fn) for name, fn in functions.items()}
+    spawning = {name for name, u in used.items() if u & _SPAWNS}
+    grown = True
+    while grown:                    # helpers calling helpers that spawn
+        more = {name for name, u in used.items() if u & spawning} - spawning
+        spawning |= more
+        grown = bool(more)
+    return sorted(name for name in spawning if name.startswith('test_'))
+
+
+def test_unit_tests_start_no_child_process():
+    """Every test that runs a child process (the CLI, Python, Node.js, a pool) is integration."""
+    offenders = []
+    for path in sorted(TESTS.glob('test_*.py')):
+        if path.name in INTEGRATION_FILES:
+            continue
+        for function in _spawning_tests(path):
+            entry = f'{path.name}::{function}'
+            if tier_of(_Item(path, function, _marks(path, function))) == 'unit' \
+                    and entry not in _CHEAP_CHILDREN:
+                offenders.append(entry)
+    assert not offenders, f'unit tests that start child processes: {offenders}'
+
+
+def _marks(path, function):
+    """Return the tier markers written on ``function`` or on its whole module."""
+    tree = ast.parse(path.read_text())
+    found = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Assign) and any(getattr(t, 'id', '') == 'pytestmark'
+                                                for t in node.targets):
+            found += [m for m in ('unit', 'integration') if m in ast.unparse(node.value)]
+        if isinstance(node, ast.FunctionDef) and node.name == function:
+            found += [m for d in node.decorator_list for m in ('unit', 'integration')
+                      if ast.unparse(d) == f'pytest.mark.{m}']
+    return found
+
+
+def test_the_child_process_check_sees_helpers():
+    source = ('import subprocess\n'
+              'def _run():\n    return subprocess.run(["true"])\n'
+              'def _twice():\n    return _run(), _run()\n'
+              'def test_direct():\n    subprocess.run(["true"])\n'
+              'def test_helper():\n    _twice()\n'
+              'def test_none():\n    assert 1\n')
+    path = TESTS / '__tier_probe__.py'
+    try:
+        path.write_text(source)
+        assert _spawning_tests(path) == ['test_direct', 'test_helper']
+    finally:
+        path.unlink()
