@@ -91,9 +91,12 @@ INTEGRATION_FILES = frozenset({
     'test_nodes_traffic.py',        # vbi-twin launch --traffic, a live traffic topic
     'test_nodes_truck.py',          # rclpy.init: a truck node and a peer on a live graph
     'test_opensees_reference.py',   # OpenSeesPy
+    'test_replay_resimulate.py',    # vbi-twin replay --resimulate: recorded runs run again
     'test_replay_ros.py',           # vbi-twin replay onto a live graph
+    'test_replay_traffic.py',       # vbi-twin replay --resimulate of whole traffic recordings
     'test_rerun_screenshot.py',     # the native rerun viewer, headless (Vulkan software driver)
     'test_study_dask.py',           # a Dask LocalCluster
+    'test_study_vehicle_model.py',  # a whole study (every vehicle model at every speed)
     'test_style.py',                # flake8 and pydocstyle over every source file
     'test_traffic_stability.py',    # long periodic traffic streams, energy audits per crossing
 })
@@ -122,7 +125,6 @@ INTEGRATION_TESTS = frozenset({
     # the Node.js MCAP reader (tests/js) in a child process
     'test_mcap_rosbag2.py::test_foxglove_typescript_reader_decodes_every_message',
     'test_mcap_rosbag2.py::test_foxglove_reader_on_recovered_file',
-    'test_replay_resimulate.py::test_record_opens_in_to_rrd_and_foxglove',
     # process pools
     'test_fleet_traffic.py::test_processes_give_the_serial_bytes',
     'test_study_figures.py::test_pool_draws_the_same_pngs_as_serial',
@@ -134,6 +136,9 @@ INTEGRATION_TESTS = frozenset({
     'test_study.py::test_reduced_soil_modulus_study_end_to_end',
     'test_study_settlement.py::test_tiny_settlement_study_end_to_end',
     # long runs: many full crossings (convergence, statistics over seeds, whole studies twice)
+    'test_bwim_twin.py::test_static_within_a_few_percent_and_the_dynamic_twin_improves_it',
+    'test_bwim_twin.py::test_the_estimator_as_the_dynamic_stage',
+    'test_estimate_lm.py::test_exponential_fit_95_percent_intervals_cover_the_truth',
     'test_bwim_twin.py::test_speed_and_spacings_estimated_from_the_signals',
     'test_estimate_recovery.py::test_95_percent_intervals_cover_the_truth_for_most_noise_seeds',
     'test_mcap_to_rrd.py::test_to_rrd_does_not_depend_on_the_file_order',

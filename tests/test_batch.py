@@ -31,8 +31,12 @@ SCENARIOS = (
 )
 
 
+#: A coarser mesh than the case study's: a batch equals its one-by-one runs on any mesh.
+COARSE = ('deck.n_elements=10', 'slab.n_elements=4')
+
+
 def _configs(coupling, extra=()):
-    return [load_config([CASE, TRUCKS], [f'solver.coupling={coupling}', *s, *extra])
+    return [load_config([CASE, TRUCKS], [*COARSE, f'solver.coupling={coupling}', *s, *extra])
             for s in SCENARIOS]
 
 
@@ -76,7 +80,7 @@ def test_batch_is_bit_identical(coupling):
 
 def test_another_soil_is_its_own_group():
     cfgs = _configs('block')[:3]
-    soft = load_config([CASE, TRUCKS], ['soil.modulus=20e6', *SCENARIOS[2]])
+    soft = load_config([CASE, TRUCKS], [*COARSE, 'soil.modulus=20e6', *SCENARIOS[2]])
     mixed = [cfgs[0], soft, cfgs[1], cfgs[2]]
     models = [build_model(c) for c in mixed]
     assert len({batch_key(m) for m in models}) == 2
@@ -140,7 +144,7 @@ def test_sensors_and_rigid_bodies_batch_too():
                'sensors.a_mid={structure: deck, position: 16.5, quantity: acceleration}',
                'sensors.s1={structure: slab1, position: 3.0, quantity: rotation}']
     cfgs = _configs('block', sensors)[:3]
-    cfgs.append(load_config([CASE, TRUCKS], ['vehicles.hl93.model=tractor_semitrailer',
+    cfgs.append(load_config([CASE, TRUCKS], [*COARSE, 'vehicles.hl93.model=tractor_semitrailer',
                                              'vehicles.hl93.pitch_radius=0.3', *sensors]))
     models = [build_model(c) for c in cfgs]
     assert len({m.fleet.veh.shape[1] for m in models}) == 2     # sprung and widened fleets
