@@ -19,6 +19,7 @@ from vbi_twin.core.stepper import BridgeStepper, FleetStepper
 from vbi_twin.core.vehicles import Fleet
 from vbi_twin.io.config_files import load_config
 from vbi_twin.protocol import bridge_side as bs
+from vbi_twin.protocol.bridge_drops import REPAIR_S
 from vbi_twin.protocol.blocks import axle_block, AxleIndex, Rejected
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -325,7 +326,7 @@ def test_a_truck_that_reported_the_missing_block_sent_is_waited_for_the_repair(t
     proto = run.proto
     sent = proto.b + (proto.K if proto.planned else 0)
     proto.on_liveness(['second'], sent, run.now)       # then silence: no report, no sample
-    run.tick(bs.REPAIR_S - 1.0, polls=20)
+    run.tick(REPAIR_S - 1.0, polls=20)
     assert not run.of(bs.Dropped)
     run.tick(2.0, polls=4)
     assert len(run.of(bs.Dropped)) == 1

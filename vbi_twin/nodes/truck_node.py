@@ -45,7 +45,8 @@ from vbi_twin.nodes.messages import RCLError
 from vbi_twin.nodes.params import choice, flag, integer, names, number, Setting, text
 from vbi_twin.nodes.run_end import BRIDGE
 from vbi_twin.nodes.runtime import duration, run, TwinNode
-from vbi_twin.protocol.truck_side import Outbox, TruckSide
+from vbi_twin.protocol.truck_io import Outbox
+from vbi_twin.protocol.truck_side import TruckSide
 
 #: Wall s the node waits at the end for its readers to acknowledge its last samples.
 ACK_TIMEOUT = 30.0

@@ -23,8 +23,9 @@ The bridge waits for every truck at each block.  A truck that makes no progress 
 ``truck_timeout`` wall s and has not reported itself alive for as long is dropped (its axles
 leave the model); one that reports itself alive is waited for up to ``truck_wait_limit``; one
 whose report says it has sent what is missing (a sample being repaired) up to
-:data:`REPAIR_S`.  A truck not registered within ``start_timeout`` is dropped; with no truck
-registered, or every truck dropped, the run fails.  In realtime mode the block ending at step
+:data:`~vbi_twin.protocol.bridge_drops.REPAIR_S` (:mod:`~vbi_twin.protocol.bridge_drops`).  A
+truck not registered within ``start_timeout`` is dropped; with no truck registered, or every
+truck dropped, the run fails.  In realtime mode the block ending at step
 ``e`` is taken at ``t0 + e dt / rate``, unless paused (:mod:`~vbi_twin.protocol.bridge_pause`).
 
 The methods take ``now`` (wall s, one monotonic clock) and return the actions for the node
@@ -41,6 +42,7 @@ import numpy as np
 from vbi_twin.core.engagement import engaged_vehicles
 from vbi_twin.core.errors import ConfigError
 from vbi_twin.protocol.blocks import AxleBlock, AxleIndex, Rejected
+from vbi_twin.protocol.bridge_drops import DropPolicy
 from vbi_twin.protocol.bridge_pause import PauseControl
 from vbi_twin.protocol.bridge_io import (  # noqa: F401 - the machine's inputs and outputs
     Dropped, Limits, Outputs, Registered, Rejection, RunReport, SendSurface, StateChanged,
@@ -48,12 +50,9 @@ from vbi_twin.protocol.bridge_io import (  # noqa: F401 - the machine's inputs a
 from vbi_twin.topics import DROPPED_TRUCK, OUT_OF_ORDER, REJECT_REASONS, RUN_STATES
 
 REGISTERING, RUNNING, FINISHED, FAILED = RUN_STATES
-#: Wall s to wait for a sample a truck reports sent (DDS repairs a lost sample within a
-#: heartbeat period, 3 s by default).
-REPAIR_S = 10.0
 
 
-class BridgeProtocol(RunReport, PauseControl):
+class BridgeProtocol(RunReport, PauseControl, DropPolicy):
     """
     The bridge's side of the exchange (see the module docstring).
 
@@ -350,52 +349,3 @@ class BridgeProtocol(RunReport, PauseControl):
         x[:, self.active_idx], f[:, self.active_idx] = xs[:, self.active_idx], \
             fs[:, self.active_idx]
         return x, f
-
-    # --- drops and failure ---------------------------------------------------------------------
-    def _check_silent(self, now: float, out: list) -> None:
-        """Drop the trucks silent for too long (see the module docstring)."""
-        e = self._end()
-        planning = not self.planned
-        last = self.last_plan if planning else self.last_state
-        what = 'kinematics' if planning else 'states'
-        lim = self.limits
-        timeout, limit = lim.truck_timeout, lim.truck_wait_limit
-        for v in range(len(self.names)):
-            if not self.active[v] or last[v] >= e:
-                continue
-            silent = now - max(self.progress[v], self.t_phase, self.t_blocked)
-            if silent <= timeout:
-                continue
-            # the kinematics of a block go out with the states of the one before it
-            sent = self.reported[v] >= (self.b if planning else e)
-            in_flight = sent and silent <= max(timeout, REPAIR_S)
-            if now - self.alive[v] > timeout and not in_flight:
-                self._drop(v, f'no {what} for step {e} within truck_timeout = {timeout:g} s',
-                           out)
-            elif silent > limit:
-                self._drop(v, f'no {what} for step {e} within truck_wait_limit = {limit:g} s '
-                              '(the truck node is alive)', out)
-            elif self._waited.get(v) != e:
-                self._waited[v] = e
-                self.waits += 1
-                out.append(Waiting(self.names[v], what, e, silent))
-        if self.state == RUNNING and not self.n_active:
-            self._fail(f'every truck was dropped by step {self.b}', out)
-
-    def _drop(self, v: int, reason: str, out: list) -> None:
-        last = min(self.last_state[v], self.b) if self.state != REGISTERING else -1
-        self.dropped[v], self.drop_reason[v] = last, reason
-        self.active[v] = False
-        self._set_active()
-        act = [u for u, a in enumerate(self.active) if a]
-        for table, seen in ((self.n_state, self.last_state), (self.n_plan, self.last_plan)):
-            for k in table:
-                table[k] = sum(1 for u in act if seen[u] >= k)
-        text = (f'dropped truck {self.names[v]!r} at step {self.b} '
-                f'(t = {self.b * self.dt:.3f} s): {reason}')
-        self.events.append(text)
-        out.append(Dropped(self.names[v], last, self.b, reason, text))
-
-    def _fail(self, reason: str, out: list) -> None:
-        self.state, self.failure = FAILED, reason
-        out.append(StateChanged(FAILED, self.b, reason))

@@ -17,114 +17,28 @@ surface: the machine takes it on the road alone and goes on (it runs ahead), at 
 :data:`RUN_AHEAD_BATCH` steps per call, and with ``pace_rate > 0`` not ahead of the wall clock.
 
 The methods are fed decoded messages and the wall clock ``now`` (s, any monotonic origin) and
-return an :class:`Outbox`: what the node publishes.  The numerics stay in
-:class:`~vbi_twin.core.stepper.FleetStepper` and :class:`~vbi_twin.core.slots.SlotFleet`.
+return an :class:`~vbi_twin.protocol.truck_io.Outbox`: what the node publishes.  The numerics
+stay in :class:`~vbi_twin.core.stepper.FleetStepper` and
+:class:`~vbi_twin.core.slots.SlotFleet`.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
 import math
-from typing import Any, Dict, List, Optional, Sequence, Tuple
+from typing import Any, Dict, Optional, Sequence
 
 import numpy as np
 
 from vbi_twin.core.engagement import corridor_extent, engaged_vehicles
 from vbi_twin.core.errors import ConfigError
 from vbi_twin.protocol import run_reset as rr
-from vbi_twin.protocol.truck_vehicles import (Admission, BodyState, ConfiguredVehicles,
-                                              SlotVehicles)
+from vbi_twin.protocol.truck_io import AxleBlockOut, LoadsOut, Outbox, OutboxDraft, TruckStatus
+from vbi_twin.protocol.truck_vehicles import BodyState, ConfiguredVehicles, SlotVehicles
 from vbi_twin.topics import (LOADS_EVERY, MALFORMED, NON_FINITE, OUT_OF_ORDER, REJECT_REASONS,
                              SURFACE_BLOCK)
 
 #: Steps taken ahead (off the corridor) per :meth:`TruckSide.run_ahead` call.
 RUN_AHEAD_BATCH = 100
-
-
-@dataclass(frozen=True)
-class AxleBlockOut:
-    """A ``/vbi/axles/block`` message: rows of the steps ``k0 ..`` (arrays (R, n))."""
-
-    k0: int
-    n_states: int
-    x: np.ndarray
-    xdot: np.ndarray
-    f: np.ndarray
-
-
-@dataclass(frozen=True)
-class LoadsOut:
-    """A ``/vbi/traffic/loads`` message: static slot loads (N) from step ``k`` on."""
-
-    k: int
-    x: np.ndarray
-    xdot: np.ndarray
-    loads: np.ndarray
-
-
-@dataclass(frozen=True)
-class Outbox:
-    """
-    What the node sends after a call.
-
-    ``notes``: ``(level, text)`` log lines (level ``info``, ``warning`` or ``error``);
-    ``again``: call :meth:`TruckSide.run_ahead` again soon (after the executor ran);
-    ``status``: the status changed (publish it now); ``done``: the run is over for this node;
-    ``restart``: the bridge started a new run (:meth:`TruckSide.restarted` for it).
-    """
-
-    blocks: Tuple[AxleBlockOut, ...] = ()
-    bodies: Tuple[BodyState, ...] = ()
-    loads: Tuple[LoadsOut, ...] = ()
-    admissions: Tuple[Admission, ...] = ()
-    notes: Tuple[Tuple[str, str], ...] = ()
-    again: bool = False
-    status: bool = False
-    done: bool = False
-    restart: bool = False
-
-
-@dataclass
-class _Out:
-    blocks: List[AxleBlockOut] = field(default_factory=list)
-    bodies: List[BodyState] = field(default_factory=list)
-    loads: List[LoadsOut] = field(default_factory=list)
-    admissions: List[Admission] = field(default_factory=list)
-    notes: List[Tuple[str, str]] = field(default_factory=list)
-    again: bool = False
-    status: bool = False
-    done: bool = False
-    restart: bool = False
-
-    def freeze(self) -> Outbox:
-        return Outbox(tuple(self.blocks), tuple(self.bodies), tuple(self.loads),
-                      tuple(self.admissions), tuple(self.notes), self.again, self.status,
-                      self.done, self.restart)
-
-
-@dataclass(frozen=True)
-class TruckStatus:
-    """The node's status (``/vbi/trucks/status`` and ``/diagnostics``)."""
-
-    vehicles: Tuple[str, ...]
-    axles: int
-    step: int
-    registered: bool
-    dropped: bool
-    held_back: bool
-    rejected: Tuple[Tuple[str, int], ...]
-    steps_ahead: int
-    run: int = 1
-    stale: int = 0
-
-    def values(self) -> Dict[str, Any]:
-        """Key/values: ``vehicles`` (comma list), ``step``, ``registered``, ``dropped`` ..."""
-        out: Dict[str, Any] = {'vehicles': ','.join(self.vehicles), 'axles': self.axles,
-                               'step': self.step, 'registered': self.registered,
-                               'dropped': self.dropped, 'held_back': self.held_back,
-                               'run': self.run, 'stale_run': self.stale}
-        out.update({f'rejected/{r}': n for r, n in self.rejected})
-        return out
 
 
 class TruckSide:
@@ -196,7 +110,7 @@ class TruckSide:
     # --- the wire ----------------------------------------------------------------------------
     def register(self, now: float) -> Outbox:
         """Send step 0 and the first block's kinematics (the node saw the bridge matched)."""
-        out = _Out()
+        out = OutboxDraft()
         if self.registered or self.done:
             return out.freeze()
         self.registered, self.t_registered, self.k = True, now, 0
@@ -220,7 +134,7 @@ class TruckSide:
         one out of order, one of the wrong shape or with NaN/inf is rejected and counted; a
         block without our axles means the bridge dropped us.
         """
-        out = _Out()
+        out = OutboxDraft()
         k0 = int(blk.k0)
         fresh = self.runs.run > 1 and not self._bridge_blocks
         if fresh and (not self.registered or k0 != self.k + 1):
@@ -256,17 +170,17 @@ class TruckSide:
 
     def run_ahead(self, now: float) -> Outbox:
         """Take the next blocks that need no surface (off the corridor), one batch."""
-        out = _Out()
+        out = OutboxDraft()
         self._run(now, out)
         return out.freeze()
 
     def reject(self, reason: str, detail: str) -> Outbox:
         """Count a message the node could not decode (``reason``: a reject reason)."""
-        return self._reject(reason, detail, _Out())
+        return self._reject(reason, detail, OutboxDraft())
 
     def on_bridge_status(self, values: Dict[str, str]) -> Outbox:
         """Take the bridge's run status: the end of the run, drops of our vehicles."""
-        out = _Out()
+        out = OutboxDraft()
         verdict = self.runs.see(values)
         if verdict == rr.NEW:
             out.restart = True
@@ -305,7 +219,7 @@ class TruckSide:
         return max(self.k, 0) + 2 * self.K + 4
 
     # --- inside ------------------------------------------------------------------------------
-    def _reject(self, reason: str, detail: str, out: _Out) -> Outbox:
+    def _reject(self, reason: str, detail: str, out: OutboxDraft) -> Outbox:
         self.rejected[reason] = self.rejected.get(reason, 0) + 1
         n = sum(self.rejected.values())
         if n <= 20 or n % 1000 == 0:
@@ -314,7 +228,7 @@ class TruckSide:
         out.status = True
         return out.freeze()
 
-    def _drop(self, text: str, out: _Out) -> None:
+    def _drop(self, text: str, out: OutboxDraft) -> None:
         self.dropped = True
         out.notes.append(('error', text))
         out.status = True
@@ -335,7 +249,7 @@ class TruckSide:
         rate = self.pace_rate
         return rate <= 0.0 or e * self.dt <= (now - self.t_registered) * rate
 
-    def _run(self, now: float, out: _Out) -> None:
+    def _run(self, now: float, out: OutboxDraft) -> None:
         """Run ahead over the blocks without a vehicle of ours on the corridor (one batch)."""
         if not self.registered or self.dropped or self.done:
             return
@@ -350,7 +264,7 @@ class TruckSide:
             self._take(None, out)
         out.again = self.k < self.n_steps and not self._engaged.any()
 
-    def _take(self, surf: Optional[np.ndarray], out: _Out) -> None:
+    def _take(self, surf: Optional[np.ndarray], out: OutboxDraft) -> None:
         """Step through the planned block (``surf``: the bridge's; None: the road alone)."""
         k0, px, _ = self._plan
         rows = px.shape[0]
@@ -365,7 +279,7 @@ class TruckSide:
         self.k = k0 + rows - 1
         self._send(k0, x, xd, f, out)
 
-    def _send(self, k0: int, x: np.ndarray, xd: np.ndarray, f: np.ndarray, out: _Out,
+    def _send(self, k0: int, x: np.ndarray, xd: np.ndarray, f: np.ndarray, out: OutboxDraft,
               boundary: bool = True) -> None:
         """Send the states ``k0 ..`` and the kinematics of the next block (planned here)."""
         e = k0 + x.shape[0] - 1
@@ -394,7 +308,7 @@ class TruckSide:
             self._announce_loads(e + 1, px, pv, loads, out)
 
     def _announce_loads(self, k1: int, px: np.ndarray, pv: np.ndarray, loads: np.ndarray,
-                        out: _Out) -> None:
+                        out: OutboxDraft) -> None:
         """Announce the slot loads where they change, and at least every LOADS_EVERY steps."""
         if self._loads_sent is None or not np.array_equal(loads, self._loads_sent):
             out.loads.append(LoadsOut(k1, px[0], pv[0], loads))
