@@ -14,6 +14,7 @@ import pytest
 
 from tests.helpers import run_cli
 from vbi_twin import topics as tp
+from vbi_twin.qos import RESULTS_QOS
 
 
 def test_without_the_sdk_the_command_exits_2(monkeypatch):
@@ -45,7 +46,7 @@ def test_messages_reach_the_channels_unchanged(tmp_path, ros_domain_id):
     sink = foxglove.open_mcap(str(path), context=fx)
     try:
         twin = rclpy.create_node('vbi_test_twin', context=ctx)
-        pub_c = twin.create_publisher(String, tp.CROSSINGS, m.rclpy_qos(tp.RESULTS_QOS))
+        pub_c = twin.create_publisher(String, tp.CROSSINGS, m.rclpy_qos(RESULTS_QOS))
         pub_m = twin.create_publisher(MarkerArray, tp.MARKERS, m.SLOW_QOS)
         crossing = String(data='{"index": 0, "impact_factor": 1.21}')
         pub_c.publish(crossing)                     # before the viewer exists

@@ -319,12 +319,13 @@ def test_a_signal_stops_a_running_node_quietly(tmp_path, ros_domain_id, capfd, s
 def test_finished_crossing_topics_are_latched(monitor):
     from rclpy.qos import DurabilityPolicy
     from vbi_twin import topics as T
+    from vbi_twin.qos import OFFERED_QOS, RESULTS_QOS
     node = monitor(VbiConfig())
     for pub, topic in ((node.pub_crossings, T.CROSSINGS),
                        (node.pub_if_crossing, T.IMPACT_CROSSING)):
         assert pub.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL, topic
-        assert pub.qos_profile.depth == T.RESULTS_QOS.depth > 1, topic   # every crossing
-        assert T.OFFERED_QOS[topic] == T.RESULTS_QOS, topic
+        assert pub.qos_profile.depth == RESULTS_QOS.depth > 1, topic   # every crossing
+        assert OFFERED_QOS[topic] == RESULTS_QOS, topic
 
 
 def _registration(bridge):

@@ -17,6 +17,7 @@ import time
 import pytest
 
 from vbi_twin import topics as tp
+from vbi_twin.qos import RESULTS_QOS
 from vbi_twin.commands.launch_plan import plan_nodes, write_params
 from vbi_twin.commands.launch_supervise import child_env, start_node, stop_nodes
 from vbi_twin.core.config import VbiConfig, with_overrides
@@ -93,7 +94,7 @@ def test_a_late_subscriber_gets_the_crossings(tmp_path, ros_domain_id):
         assert len(crossings) == 2                   # a keep-last-1 reader would get one
         assert monitor.proc.poll() is None           # still serving its latched results
         node = rclpy.create_node('vbi_late_reader', context=ctx)
-        late = m.rclpy_qos(tp.RESULTS_QOS)
+        late = m.rclpy_qos(RESULTS_QOS)
         got = {'json': [], 'impact': [], 'status': [], 'volatile': []}
         node.create_subscription(String, tp.CROSSINGS, lambda x: got['json'].append(x), late)
         node.create_subscription(Float64, tp.IMPACT_CROSSING,

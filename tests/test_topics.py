@@ -8,7 +8,8 @@ that publishes it offers (read back from the file's channel metadata).
 
 import yaml
 
-from vbi_twin import topics as T
+from vbi_twin import qos, topics as T
+from vbi_twin.qos import OFFERED_QOS
 from vbi_twin.core.config import VbiConfig, with_overrides
 from vbi_twin.core.model import build_model
 from vbi_twin.core.simulate import simulate
@@ -30,7 +31,7 @@ def test_node_profiles_are_the_specs():
     assert m.ALIVE_QOS.reliability == ReliabilityPolicy.BEST_EFFORT
     assert m.DIAG_QOS.durability == DurabilityPolicy.VOLATILE and m.DIAG_QOS.depth == 100
     for name in ('STEP_QOS', 'EXCHANGE_QOS', 'SLOW_QOS', 'DIAG_QOS', 'ALIVE_QOS', 'CLOCK_QOS'):
-        spec = getattr(T, name)
+        spec = getattr(qos, name)
         assert _policies(getattr(m, name)) == (spec.history, spec.depth, spec.reliability,
                                                spec.durability), name
     assert m.AXLES == T.AXLES == '/vbi/axles' and m.MALFORMED == T.MALFORMED == 'malformed'
@@ -46,7 +47,7 @@ def test_twin_session_offers_the_nodes_qos(tmp_path):
     topics = Recording(out).topics
     for name in (T.CLOCK, T.AXLES, T.AXLES_NEXT, T.SURFACE, T.MIDSPAN, T.DIAGNOSTICS):
         (offer,) = yaml.safe_load(topics[name].offered_qos_profiles)
-        spec = T.OFFERED_QOS[name]
+        spec = OFFERED_QOS[name]
         assert (offer['history'], offer['depth'], offer['reliability'],
                 offer['durability']) == (spec.history, spec.depth, spec.reliability,
                                          spec.durability), name

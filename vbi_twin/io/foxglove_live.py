@@ -23,6 +23,7 @@ import time
 from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 from vbi_twin import topics as tp
+from vbi_twin.qos import OFFERED_QOS, QosSpec
 from vbi_twin.io.mcap_rosbag2.definitions import default_resolver
 from vbi_twin.io.ros_record import message_class, twin_topics
 
@@ -30,7 +31,7 @@ from vbi_twin.io.ros_record import message_class, twin_topics
 VIEW_DEPTH = 100
 
 
-def viewer_topics(vehicles: Sequence[str] = ()) -> List[Tuple[str, str, tp.QosSpec]]:
+def viewer_topics(vehicles: Sequence[str] = ()) -> List[Tuple[str, str, QosSpec]]:
     """
     Return the topics a viewer reads, as ``(name, type, the QoS to read it with)``.
 
@@ -39,11 +40,11 @@ def viewer_topics(vehicles: Sequence[str] = ()) -> List[Tuple[str, str, tp.QosSp
     """
     out = []
     for name, typ, offer in twin_topics(vehicles, per_step=True) + [
-            (tp.MARKERS, tp.TYPES[tp.MARKERS], tp.OFFERED_QOS[tp.MARKERS])]:
+            (tp.MARKERS, tp.TYPES[tp.MARKERS], OFFERED_QOS[tp.MARKERS])]:
         if offer.durability == 'transient_local':
-            qos = tp.QosSpec('keep_last', max(offer.depth, 1), 'reliable', 'transient_local')
+            qos = QosSpec('keep_last', max(offer.depth, 1), 'reliable', 'transient_local')
         else:
-            qos = tp.QosSpec('keep_last', VIEW_DEPTH, 'best_effort', 'volatile')
+            qos = QosSpec('keep_last', VIEW_DEPTH, 'best_effort', 'volatile')
         out.append((name, typ, qos))
     return out
 
@@ -64,7 +65,7 @@ class FoxgloveForwarder:
 
     """
 
-    def __init__(self, node: Any, topics: Optional[Sequence[Tuple[str, str, tp.QosSpec]]] = None,
+    def __init__(self, node: Any, topics: Optional[Sequence[Tuple[str, str, QosSpec]]] = None,
                  context: Any = None) -> None:
         import foxglove
         from vbi_twin.nodes.messages import rclpy_qos

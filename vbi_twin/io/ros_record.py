@@ -32,6 +32,7 @@ import time
 from typing import Any, Callable, Dict, Iterable, List, Optional, Sequence, Tuple
 
 from vbi_twin import topics as tp
+from vbi_twin.qos import OFFERED_QOS, QosSpec, SHAPE_QOS, TRUCK_STATE_QOS
 from vbi_twin.io.mcap_rosbag2 import QosProfile, Rosbag2McapWriter
 
 _LOG = logging.getLogger(__name__)
@@ -65,7 +66,7 @@ DERIVED_TOPICS = (tp.MARKERS,)
 
 
 def twin_topics(vehicles: Iterable[str] = (), per_step: bool = True
-                ) -> List[Tuple[str, str, tp.QosSpec]]:
+                ) -> List[Tuple[str, str, QosSpec]]:
     """
     Return the topics the twin's nodes publish, as ``(name, type, offered QoS)``.
 
@@ -78,10 +79,10 @@ def twin_topics(vehicles: Iterable[str] = (), per_step: bool = True
 
     """
     skip = EXTERNAL_TOPICS + DERIVED_TOPICS + (() if per_step else PER_STEP_TOPICS)
-    out = [(name, typ, tp.OFFERED_QOS[name]) for name, typ in tp.TYPES.items()
+    out = [(name, typ, OFFERED_QOS[name]) for name, typ in tp.TYPES.items()
            if name not in skip]
-    out += [(tp.shape_topic(s), tp.SHAPE_TYPE, tp.SHAPE_QOS) for s in tp.STRUCTURES]
-    out += [(tp.truck_state_topic(v), tp.TRUCK_STATE_TYPE, tp.TRUCK_STATE_QOS)
+    out += [(tp.shape_topic(s), tp.SHAPE_TYPE, SHAPE_QOS) for s in tp.STRUCTURES]
+    out += [(tp.truck_state_topic(v), tp.TRUCK_STATE_TYPE, TRUCK_STATE_QOS)
             for v in vehicles]
     return out
 
@@ -104,7 +105,7 @@ class TopicRecorder:
         Output ``.mcap``.
     topics : sequence of (name, type) or (name, type, qos), optional
         Topics to subscribe to now; ``qos`` (an rclpy QoSProfile or a
-        :class:`~vbi_twin.topics.QosSpec`) is the publishers' offer.
+        :class:`~vbi_twin.QosSpec`) is the publishers' offer.
     patterns : sequence of str
         Name patterns of topics to discover on the graph (empty: no discovery).
     exclude : sequence of str
@@ -185,7 +186,7 @@ class TopicRecorder:
         if name in self._subs or self._excluded(name):
             return
         cls = message_class(type_name)
-        if isinstance(qos, tp.QosSpec):
+        if isinstance(qos, QosSpec):
             offers = [QosProfile(history=qos.history, depth=qos.depth,
                                  reliability=qos.reliability, durability=qos.durability)]
         else:

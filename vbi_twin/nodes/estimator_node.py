@@ -52,6 +52,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 from vbi_twin import topics as tp
+from vbi_twin.qos import RESULTS_QOS
 from vbi_twin.core.errors import ConfigError
 from vbi_twin.core.traffic import DEFAULT_VEHICLE_MODEL, VEHICLE_MODELS
 from vbi_twin.nodes import estimator_track as et
@@ -166,7 +167,7 @@ class EstimatorNode(TwinNode):
         # The monitor's results QoS: keep-last 1 would lose a crossing that finishes before
         # the previous one was taken (lockstep runs far faster than real time).
         self.create_subscription(String, m.CROSSINGS, self._on_crossing,
-                                 m.rclpy_qos(tp.RESULTS_QOS))
+                                 m.rclpy_qos(RESULTS_QOS))
         self.create_subscription(DiagnosticStatus, m.BRIDGE_STATUS, self._on_bridge_status,
                                  m.LATCHED_QOS)
         self.create_timer(POLL_PERIOD, self._poll)

@@ -33,15 +33,16 @@ from vbi_twin import cdr
 from vbi_twin.cdr import clock_bytes, Decoded, JointStateLayout, PolygonLayout  # noqa: F401
 from vbi_twin.protocol.blocks import (  # noqa: F401 - re-exported for the nodes
     AxleGroup, AxleIndex, axle_ids, Rejected, split_axle_id)
+from vbi_twin.qos import (
+    ALIVE_QOS as ALIVE_SPEC, CLOCK_QOS as CLOCK_SPEC, DIAG_QOS as DIAG_SPEC,
+    EXCHANGE_QOS as EXCHANGE_SPEC, LATCHED_QOS as LATCHED_SPEC, LIVENESS_QOS as LIVENESS_SPEC,
+    QosSpec, SLOW_QOS as SLOW_SPEC, STEP_QOS as STEP_SPEC)
 from vbi_twin.topics import (  # noqa: F401 - re-exported for the nodes
-    ALIVE_QOS as ALIVE_SPEC, AXLES, AXLES_BLOCK, AXLES_NEXT, BRIDGE_ID, BRIDGE_STATUS, CLOCK,
-    CLOCK_QOS as CLOCK_SPEC, CROSSINGS, DIAG_QOS as DIAG_SPEC, DIAGNOSTICS, DROPPED_TRUCK,
-    EXCHANGE_QOS as EXCHANGE_SPEC, FRAME, IMPACT, IMPACT_CROSSING, LOADS_EVERY, MALFORMED,
-    MIDSPAN, MONITOR_ID, NEGATIVE_LOAD, NON_FINITE, OUT_OF_ORDER, QosSpec, REJECT_REASONS,
-    shape_topic, SLOW_QOS as SLOW_SPEC, STEP_QOS as STEP_SPEC, STEPS, SURFACE, SURFACE_BLOCK,
-    SURFACE_SLOPE, TRAFFIC_LOADS, TRAFFIC_RECORDS, TRAFFIC_VEHICLES, TRUCK_ID,
+    AXLES, AXLES_BLOCK, AXLES_NEXT, BRIDGE_ID, BRIDGE_STATUS, CLOCK, CROSSINGS, DIAGNOSTICS,
+    DROPPED_TRUCK, FRAME, IMPACT, IMPACT_CROSSING, LOADS_EVERY, MALFORMED, MIDSPAN, MONITOR_ID,
+    NEGATIVE_LOAD, NON_FINITE, OUT_OF_ORDER, REJECT_REASONS, shape_topic, STEPS, SURFACE,
+    SURFACE_BLOCK, SURFACE_SLOPE, TRAFFIC_LOADS, TRAFFIC_RECORDS, TRAFFIC_VEHICLES, TRUCK_ID,
     truck_state_topic, TRUCK_STATUS, UNKNOWN_TRUCK)
-from vbi_twin.topics import LATCHED_QOS as LATCHED_SPEC, LIVENESS_QOS as LIVENESS_SPEC
 
 RCLError = rclpy_implementation.RCLError
 
@@ -54,7 +55,7 @@ _DURABILITY = {'volatile': DurabilityPolicy.VOLATILE,
 
 
 def rclpy_qos(spec: QosSpec) -> QoSProfile:
-    """Return the rclpy profile of a :class:`~vbi_twin.topics.QosSpec` (its four policies)."""
+    """Return the rclpy profile of a :class:`~vbi_twin.qos.QosSpec` (its four policies)."""
     return QoSProfile(history=_HISTORY[spec.history], depth=spec.depth,
                       reliability=_RELIABILITY[spec.reliability],
                       durability=_DURABILITY[spec.durability])

@@ -39,6 +39,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray, String
 
 from vbi_twin import topics as tp
+from vbi_twin.qos import RESULTS_QOS
 from vbi_twin.core.crossings import CROSSING_COLUMNS
 from vbi_twin.core.errors import ConfigError
 from vbi_twin.core.model import build_model
@@ -98,7 +99,7 @@ class MonitorNode(TwinNode):
         self.q_steps: List[Float64MultiArray] = []     # queued by the callback, for the drain
 
         self.pub_if = self.create_publisher(Float64, m.IMPACT, m.SLOW_QOS)
-        results = m.rclpy_qos(tp.RESULTS_QOS)
+        results = m.rclpy_qos(RESULTS_QOS)
         self.pub_if_crossing = self.create_publisher(Float64, m.IMPACT_CROSSING, results)
         self.pub_crossings = self.create_publisher(String, m.CROSSINGS, results)
         self.pub_crossing_status = self.create_publisher(DiagnosticStatus, tp.CROSSING_STATUS,

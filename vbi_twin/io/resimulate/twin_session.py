@@ -10,17 +10,18 @@ import numpy as np
 
 from vbi_twin.io.mcap_rosbag2 import QosProfile, Recording, Rosbag2McapWriter, cdr_encoder
 from vbi_twin import topics as T
+from vbi_twin.qos import OFFERED_QOS, QosSpec, SHAPE_QOS, TRUCK_STATE_QOS
 from vbi_twin.io.resimulate.recorded import _vehicle_of, CONFIG_KEY, METADATA_NAME, ResimulateError
 
 
-def _offer(spec: T.QosSpec) -> QosProfile:
+def _offer(spec: QosSpec) -> QosProfile:
     """Return the recorded form of a QoS offer of :mod:`vbi_twin.topics`."""
     return QosProfile(history=spec.history, depth=spec.depth, reliability=spec.reliability,
                       durability=spec.durability)
 
 
 #: Topic -> (type, offered QoS) of the per-step and fixed topics the nodes publish.
-NODE_TOPICS = {topic: (T.topic_type(topic), T.OFFERED_QOS[topic]) for topic in (
+NODE_TOPICS = {topic: (T.topic_type(topic), OFFERED_QOS[topic]) for topic in (
     T.CLOCK, T.AXLES, T.AXLES_NEXT, T.SURFACE, T.SURFACE_SLOPE, T.MIDSPAN, T.IMPACT,
     T.IMPACT_CROSSING, T.DIAGNOSTICS)}
 
@@ -116,13 +117,13 @@ def write_twin_session(path: Union[str, Path], model: Any, result: Any, *,
     topics = dict(NODE_TOPICS)
     structures = [s for s in T.STRUCTURES if model.structure.has(s)]
     for s in structures:
-        topics[T.shape_topic(s)] = (T.SHAPE_TYPE, T.SHAPE_QOS)
+        topics[T.shape_topic(s)] = (T.SHAPE_TYPE, SHAPE_QOS)
     groups: Dict[str, List[int]] = {}
     for j, axle in enumerate(ids):
         groups.setdefault(_vehicle_of(axle), []).append(j)
     vehicle_rows = {v: np.array(r, dtype=np.int64) for v, r in groups.items()}
     for v in vehicle_rows:
-        topics[T.truck_state_topic(v)] = (T.TRUCK_STATE_TYPE, T.TRUCK_STATE_QOS)
+        topics[T.truck_state_topic(v)] = (T.TRUCK_STATE_TYPE, TRUCK_STATE_QOS)
     enc = {typ: cdr_encoder(typ) for typ, _ in topics.values()}
     counts = {name: 0 for name in topics}
     every_shape = max(1, int(round(shape_period / dt)))
