@@ -2,12 +2,8 @@
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
-import signal
-import socket
 import subprocess
-import time
 from typing import Any, List, Mapping, Optional, Sequence, Tuple, Union
 
 import numpy as np
@@ -15,7 +11,7 @@ from vbi_twin.io.rerun_sink.blueprint import (
     _AXLE_COLORS, _COLORS, _entity_name, AASHTO_LIMIT, CorridorLayout, make_blueprint, MIDSPANS,
     TIMELINE)
 from vbi_twin.io.rerun_sink.ground import Ground, log_contact_styles, log_ground
-from vbi_twin.io.rerun_sink.viewer import disable_viewer_analytics, rerun_binary, RerunSinkError
+from vbi_twin.io.rerun_sink.viewer import RerunSinkError, start_grpc_server, stop_server
 
 
 class RerunSink:
@@ -117,30 +113,7 @@ class RerunSink:
             The port is taken or the server does not come up.
 
         """
-        exe = rerun_binary()
-        with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-            if s.connect_ex(('127.0.0.1', int(port))) == 0:
-                raise RerunSinkError(f'port {port} on 127.0.0.1 is already in use')
-        disable_viewer_analytics(exe)
-        cmd = [str(exe), '--serve-grpc', '--bind', '127.0.0.1', '--port', str(int(port)),
-               '--server-memory-limit', memory_limit]
-        self._server = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-                                        stderr=subprocess.PIPE, start_new_session=True)
-        deadline = time.monotonic() + startup_timeout_s
-        while time.monotonic() < deadline:
-            if self._server.poll() is not None:
-                err = self._server.stderr.read().decode('utf-8', 'replace') if \
-                    self._server.stderr else ''
-                self._server = None
-                raise RerunSinkError(f'rerun server exited at start: {err.strip()[-500:]}')
-            with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-                if s.connect_ex(('127.0.0.1', int(port))) == 0:
-                    break
-            time.sleep(0.05)
-        else:
-            self._stop_server()
-            raise RerunSinkError(f'rerun server did not listen on 127.0.0.1:{port} within '
-                                 f'{startup_timeout_s:g} s')
+        self._server = start_grpc_server(int(port), memory_limit, startup_timeout_s)
         self.connect(f'rerun+http://127.0.0.1:{int(port)}/proxy')
         return self.url
 
@@ -150,18 +123,9 @@ class RerunSink:
         return self._server.pid if self._server is not None else None
 
     def _stop_server(self) -> None:
-        if self._server is None:
-            return
-        try:
-            os.killpg(self._server.pid, signal.SIGTERM)
-            self._server.wait(timeout=5.0)
-        except (ProcessLookupError, subprocess.TimeoutExpired):
-            try:
-                os.killpg(self._server.pid, signal.SIGKILL)
-                self._server.wait(timeout=5.0)
-            except (ProcessLookupError, subprocess.TimeoutExpired):
-                pass
-        self._server = None
+        if self._server is not None:
+            stop_server(self._server)
+            self._server = None
 
     def close(self) -> None:
         """Flush, disconnect and stop a server started by :meth:`serve`."""
