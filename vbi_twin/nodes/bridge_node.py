@@ -30,9 +30,9 @@ from vbi_twin.core.errors import ConfigError
 from vbi_twin.core.model import build_model
 from vbi_twin.nodes import exchange_block as eb
 from vbi_twin.nodes import messages as m
+from vbi_twin.nodes import node_settings
 from vbi_twin.nodes.bridge_markers import MARKER_SETTINGS
 from vbi_twin.nodes.bridge_services import BridgeServices
-from vbi_twin.nodes.params import choice, flag, integer, number, Setting
 from vbi_twin.nodes.runtime import duration, run, TwinNode
 from vbi_twin.protocol import bridge_side as bs
 from vbi_twin.protocol.blocks import SLOT_NAME
@@ -41,43 +41,7 @@ from vbi_twin.protocol.blocks import SLOT_NAME
 class BridgeNode(TwinNode):
     """The structure side of the twin (see the module docstring)."""
 
-    SETTINGS = (
-        Setting('mode', 'lockstep', "'lockstep' (as fast as possible, deterministic) or "
-                "'realtime' (paced to the wall clock x rate)", choice('lockstep', 'realtime')),
-        Setting('rate', 1.0, 'realtime mode: simulated seconds per wall second',
-                number(0.0, 1000.0, lo_open=True)),
-        Setting('truck_timeout', 2.0, 'wall s without progress after which a truck is dropped',
-                number(0.0, lo_open=True)),
-        Setting('truck_wait_limit', 60.0, 'wall s without progress after which a truck is '
-                'dropped although it still reports itself alive on /vbi/trucks/status (held '
-                'back by a lagging reader, or waiting for a message being repaired)',
-                number(0.0, lo_open=True)),
-        Setting('start_timeout', 60.0, 'wall s to wait for every truck to register',
-                number(0.0, lo_open=True)),
-        Setting('wait_for_subscribers', 0, 'number of /vbi/steps subscribers (the monitor) to '
-                'wait for before step 0 (at most start_timeout)', integer(0, 1000)),
-        Setting('wait_for_midspan', 0, 'number of /vbi/midspan subscribers to wait for before '
-                'step 0 besides the recorders', integer(0, 1000)),
-        Setting('wait_for_recorders', 0, 'number of recorders (reading /clock, the shapes, the '
-                'slope and /vbi/surface/block) to wait for before step 0, on top of '
-                'wait_for_subscribers', integer(0, 1000)),
-        Setting('wait_for_step_recorders', 0, 'how many of those recorders read the per-step '
-                '/vbi/midspan and /vbi/surface too', integer(0, 1000)),
-        Setting('shape_period', 0.02, 'sim s between deflected-shape and slope messages '
-                '(0: every step)', number(0.0)),
-        Setting('clock_period', 0.0, 'sim s between /clock messages (0: at every exchange, '
-                'i.e. every block of K steps)', number(0.0)),
-        Setting('steps_period', 0.01, 'sim s of steps per /vbi/steps message, the monitor\'s '
-                'input (0: one step per message)', number(0.0, 10.0)),
-        Setting('diagnostics_period', 1.0, 'wall s between /vbi/bridge/status and '
-                '/diagnostics messages', number(0.0, lo_open=True)),
-        Setting('ack_timeout', 30.0, 'wall s to wait at the end for the readers (monitor, '
-                'recorders) to acknowledge the last samples', number(0.0)),
-        Setting('exit_when_done', True, 'exit after the last step', flag),
-        Setting('runs', 1, 'runs the bridge serves: at the end of each run before the last it '
-                'holds for vbi/reset (0: holds after every run, until stopped)',
-                integer(0, 10 ** 6)),
-    ) + MARKER_SETTINGS
+    SETTINGS = node_settings.BRIDGE + MARKER_SETTINGS
 
     def __init__(self) -> None:
         super().__init__('vbi_bridge')
@@ -302,15 +266,10 @@ class BridgeNode(TwinNode):
         values['paused'] = 'true' if p.paused else 'false'
         values.update(self.control.status_values())
         values.update(self.status_extra())
-        rej = sum(p.rejected.values())
-        dropped = [self.names[v] for v in p.dropped]
-        if p.failure:
-            level, text = m.DiagnosticStatus.ERROR, p.failure
-        else:
-            level = m.DiagnosticStatus.WARN if (rej or dropped) else m.DiagnosticStatus.OK
-            text = (f'{p.state}: step {p.b}/{self.n_steps}, {p.n_active} trucks'
-                    + (f', {len(dropped)} dropped' if dropped else '')
-                    + (f', {rej} messages rejected' if rej else ''))
+        rej, dropped = sum(p.rejected.values()), [self.names[v] for v in p.dropped]
+        level, text = p.status_line()
+        level = {'ok': m.DiagnosticStatus.OK, 'warn': m.DiagnosticStatus.WARN,
+                 'error': m.DiagnosticStatus.ERROR}[level]
         name = f'{self.status_name()}: coupling'
         self.pub_status.publish(m.diagnostic(name, m.BRIDGE_ID, level, text, values))
         values.update({

@@ -336,6 +336,23 @@ class ParameterTrack:
                         for u in self.history],
         }
 
+    def report(self, up: Update) -> Tuple[Dict[str, object], str, List[str]]:
+        """
+        Return the status of an update: key/values, a one-line message, the alarms' texts.
+
+        The values: ``crossing``, ``updates``, and per parameter ``<p>``, ``<p>/std``,
+        ``<p>/lo``, ``<p>/hi`` (the band); the message lists the estimates, or the alarms.
+        """
+        values: Dict[str, object] = {'crossing': up.crossing, 'updates': len(self.history)}
+        for p in self.params:
+            lo, hi = self.limits(p)
+            values.update({p: up.values[p], f'{p}/std': up.std[p], f'{p}/lo': lo,
+                           f'{p}/hi': hi})
+        texts = [a['text'] for a in self.alarms if a['crossing'] == up.crossing]
+        message = '; '.join(texts) if up.out_of_band else (
+            ', '.join(f'{p} = {up.values[p]:.4g} +- {up.std[p]:.2g}' for p in self.params))
+        return values, message, texts
+
 
 def alarm_text(param: str, value: float, reference: float, band: float) -> str:
     """One line on a parameter out of its band."""
@@ -347,3 +364,14 @@ def alarm_text(param: str, value: float, reference: float, band: float) -> str:
         text += f': the foundation under approach slab {side} has softened (settlement or ' \
                 'washout?)'
     return text
+
+
+def finite(obj: Any) -> Any:
+    """Return ``obj`` with NaN and inf as None (JSON)."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: finite(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [finite(v) for v in obj]
+    return obj

@@ -31,6 +31,7 @@ from sensor_msgs.msg import JointState
 
 from vbi_twin import cdr
 from vbi_twin.cdr import clock_bytes, Decoded, JointStateLayout, PolygonLayout  # noqa: F401
+from vbi_twin.protocol.monitor_report import crossing_values
 from vbi_twin.protocol.blocks import (  # noqa: F401 - re-exported for the nodes
     AxleGroup, AxleIndex, axle_ids, Rejected, split_axle_id)
 from vbi_twin.qos import (
@@ -256,3 +257,16 @@ def check_joint_state(msg: Any, need: Tuple[str, ...]) -> None:
         total = float(values.sum()) if isinstance(values, np.ndarray) else sum(values)
         if not math.isfinite(total):  # NaN and inf propagate through the sum
             raise Rejected(NON_FINITE, f'{fname} holds NaN or inf')
+
+
+def crossing_status(res: Any) -> DiagnosticStatus:
+    """
+    Return the typed form of a finished crossing (:data:`vbi_twin.topics.CROSSING_STATUS`).
+
+    ``values``: one KeyValue per :data:`~vbi_twin.core.crossings.CROSSING_COLUMNS` key in that
+    order (numbers as ``repr`` text, ``nan`` where none, booleans ``true``/``false``); level
+    WARN when the crossing exceeds its limit or is incomplete, OK otherwise.
+    """
+    warn, text, values = crossing_values(res)
+    return diagnostic(f'crossing {res.index}', MONITOR_ID,
+                      DiagnosticStatus.WARN if warn else DiagnosticStatus.OK, text, values)

@@ -44,8 +44,8 @@ from vbi_twin.core.crossings import CROSSING_COLUMNS
 from vbi_twin.core.errors import ConfigError
 from vbi_twin.core.model import build_model
 from vbi_twin.nodes import messages as m
-from vbi_twin.nodes import step_block as sb
-from vbi_twin.nodes.params import flag, number, Setting, text
+from vbi_twin.nodes import monitor_inputs as mi
+from vbi_twin.nodes import node_settings
 from vbi_twin.nodes.runtime import run, TwinNode
 from vbi_twin.protocol import monitor_report as mr
 from vbi_twin.protocol import run_reset as rr
@@ -58,30 +58,12 @@ QUEUE = 256
 RESULTS_ACK_TIMEOUT = 10.0
 _LEVELS = {'ok': DiagnosticStatus.OK, 'warn': DiagnosticStatus.WARN,
            'error': DiagnosticStatus.ERROR}
-#: Columns of a /vbi/steps block the monitor reads: deck w, deck moment, slab 1 and 2 w.
-_MID = [sb.midspan_column('deck'), sb.midspan_column('deck') + 2,
-        sb.midspan_column('slab1'), sb.midspan_column('slab2')]
 
 
 class MonitorNode(TwinNode):
     """Impact factor, lift-off and fault monitor of the twin."""
 
-    SETTINGS = (
-        Setting('impact_limit', 1.33, 'crossing 1+IM above which /diagnostics warns',
-                number(0.0, lo_open=True)),
-        Setting('publish_period', 0.01, 'sim s between running 1+IM messages', number(0.0)),
-        Setting('diagnostics_period', 1.0, 'wall s between /diagnostics messages',
-                number(0.0, lo_open=True)),
-        Setting('history_dir', '', 'directory for midspans.csv and histories.npz of the run '
-                '(empty: none)', text),
-        Setting('finish_grace', 30.0, "wall s without progress, once the bridge has reported "
-                "'finished', after which the missing steps are given up", number(0.0)),
-        Setting('exit_when_done', True, 'exit once the run is finished', flag),
-        Setting('crossings_csv', '', 'CSV file to append a row to at the end of every crossing '
-                '(empty: none)', text),
-        Setting('traffic', False, 'the vehicles are the slots of a traffic stream (loads and '
-                'names from /vbi/traffic/vehicles)', flag),
-    )
+    SETTINGS = node_settings.MONITOR
 
     def __init__(self) -> None:
         super().__init__('vbi_monitor')
@@ -172,18 +154,7 @@ class MonitorNode(TwinNode):
         if not self.q_steps:
             return
         queued, self.q_steps = self.q_steps, []
-        n = len(self.ids)
-        for msg in queued:
-            try:
-                rows = sb.decode_block(msg, n)
-            except m.Rejected as err:
-                self.state.reject(err.reason, m.STEPS, err.detail)
-                continue
-            k0, block = int(rows[0, 0]), (rows[:, _MID], rows[:, sb.X0:sb.X0 + n],
-                                          rows[:, sb.X0 + n:])
-            over = self.state.finished and rr.held(self.state.bridge_values)
-            if self.gate.admit(k0, block, over):
-                self.state.take_block(k0, *block)
+        mi.take_steps(self.state, self.gate, queued, len(self.ids))
         self.state.process(time.monotonic())
         self._dispatch()
 
@@ -202,27 +173,12 @@ class MonitorNode(TwinNode):
 
     def _on_admission(self, msg: String) -> None:
         """Remember the name of a vehicle that takes a slot, from its step on (traffic)."""
-        try:
-            announcement = json.loads(msg.data)
-        except ValueError as exc:
-            self.state.reject(m.MALFORMED, m.TRAFFIC_VEHICLES, f'vehicle announcement: {exc}')
-        else:
-            self.state.on_admission(announcement)
+        mi.take_admission(self.state, msg.data)
         self._dispatch()
 
     def _on_plan(self, raw: bytes) -> None:
         """Take the static axle loads of the slots (traffic), announced when they change."""
-        try:
-            msg = self.reader.decode(raw)
-            m.check_joint_state(msg, ('position', 'velocity', 'effort'))
-            k = m.stamp_step(msg, self.dt)
-            g = self.index.group(msg.name)
-        except m.Rejected as err:
-            self.state.reject(err.reason, m.TRAFFIC_LOADS, err.detail)
-        else:
-            refused = self.state.on_loads(k, g.axles, msg.effort)
-            if refused:
-                self.state.reject(m.OUT_OF_ORDER, m.TRAFFIC_LOADS, refused)
+        mi.take_loads(self.state, self.reader.decode, self.index, self.dt, raw)
         self._dispatch()
 
     # --- outgoing ------------------------------------------------------------------------------
@@ -239,7 +195,7 @@ class MonitorNode(TwinNode):
                 res = item[1]
                 self._send(self.pub_if_crossing, Float64(data=float(res.impact_factor)))
                 self._send(self.pub_crossings, String(data=json.dumps(res.entry())))
-                self._send(self.pub_crossing_status, crossing_status(res))
+                self._send(self.pub_crossing_status, m.crossing_status(res))
                 if self.crossings_csv is not None:
                     self.crossings_csv.write(res.as_row())
                 # rclpy fixes the severity of each call site: one site per severity
@@ -263,10 +219,14 @@ class MonitorNode(TwinNode):
         if self.context.ok():            # (once stopped, what is still processed is only kept)
             pub.publish(msg)
 
-    def _finished(self) -> None:
+    def _write_history(self) -> None:
         run, hist = self.run_id, self.settings['history_dir']
         mr.write_history(f'{hist}/run{run}' if hist and run > 1 else hist, self.ids,
                          self.state.history)
+
+    def _finished(self) -> None:
+        run = self.run_id
+        self._write_history()
         self.run_results.append({**self.state.result(), 'run': run})
         self.write_result(self.result())
         self._publish_diagnostics()
@@ -323,27 +283,10 @@ class MonitorNode(TwinNode):
                 self._drain()
             except Exception as exc:  # noqa: BLE001 - still write what there is
                 self.get_logger().error(f'while taking the last messages: {exc}')
-            run, hist = self.run_id, self.settings['history_dir']
-            mr.write_history(f'{hist}/run{run}' if hist and run > 1 else hist, self.ids,
-                             self.state.history)
+            self._write_history()
             self.write_result(self.result())
         if self.crossings_csv is not None:
             self.crossings_csv.close()
-
-
-def crossing_status(res: Any) -> DiagnosticStatus:
-    """
-    Return the typed form of a finished crossing (:data:`vbi_twin.topics.CROSSING_STATUS`).
-
-    ``values``: one KeyValue per :data:`~vbi_twin.core.crossings.CROSSING_COLUMNS` key in that
-    order (numbers as ``repr`` text, ``nan`` where none, booleans ``true``/``false``); level
-    WARN when the crossing exceeds its limit or is incomplete, OK otherwise.
-    """
-    row = res.as_row()
-    warn = res.exceeds_limit or not res.complete
-    return m.diagnostic(f'crossing {res.index}', HARDWARE_ID,
-                        DiagnosticStatus.WARN if warn else DiagnosticStatus.OK,
-                        mr.crossing_text(res), {k: row[k] for k in CROSSING_COLUMNS})
 
 
 def main(args: Optional[List[str]] = None) -> int:

@@ -37,12 +37,10 @@ from vbi_twin.core import vehicle_models
 from vbi_twin.core.errors import ConfigError
 from vbi_twin.core.model import build_model
 from vbi_twin.core.stepper import FleetStepper
-from vbi_twin.core.traffic import DEFAULT_VEHICLE_MODEL, VEHICLE_MODELS
-from vbi_twin.io.traffic import VEHICLE_MODEL_HELP
 from vbi_twin.nodes import exchange_block as eb
 from vbi_twin.nodes import messages as m
+from vbi_twin.nodes import node_settings
 from vbi_twin.nodes.messages import RCLError
-from vbi_twin.nodes.params import choice, flag, integer, names, number, Setting, text
 from vbi_twin.nodes.run_end import BRIDGE
 from vbi_twin.nodes.runtime import duration, run, TwinNode
 from vbi_twin.protocol.truck_io import Outbox
@@ -55,35 +53,7 @@ ACK_TIMEOUT = 30.0
 class TruckNode(TwinNode):
     """Vehicle side of the twin for the vehicles in ``vehicle_subset``."""
 
-    SETTINGS = (
-        Setting('vehicle_subset', ['*'], "names of the vehicles this node simulates ('*': all "
-                'vehicles of vehicles.names)', names),
-        Setting('state_period', 0.01, 'sim s between /vbi/trucks/<name>/state messages '
-                '(0: every step, negative: none)', number()),
-        Setting('wait_for_subscribers', 1, 'readers to wait for before registering: the '
-                'bridge (on /vbi/axles/block) and, past 1, viewers of /vbi/axles',
-                integer(0, 1000)),
-        Setting('wait_for_monitor', 0, 'number of monitors to wait for on the traffic topics '
-                '(/vbi/traffic/vehicles and /vbi/traffic/loads) before registering',
-                integer(0, 1000)),
-        Setting('wait_for_recorders', 0, 'number of recorders (reading /vbi/axles/block and '
-                'the vehicle state topics) to wait for too', integer(0, 1000)),
-        Setting('wait_for_step_recorders', 0, 'how many of those recorders read the per-step '
-                '/vbi/axles and /vbi/axles/next too', integer(0, 1000)),
-        Setting('exit_when_done', True, "exit when the bridge reports 'finished'", flag),
-        Setting('traffic_file', '', 'feed of vehicle records (CSV or TMG W records) to run '
-                'on the slots (empty: the configured vehicles)', text),
-        Setting('traffic_format', 'auto', 'format of traffic_file',
-                choice('auto', 'csv', 'tmg', 'tmg-pipe')),
-        Setting('traffic_topic', '', 'live source: std_msgs/String topic of records, one CSV '
-                'line per vehicle (empty: none)', text),
-        Setting('traffic_vehicle_model', DEFAULT_VEHICLE_MODEL, VEHICLE_MODEL_HELP,
-                choice(*VEHICLE_MODELS)),
-        Setting('traffic_start_gap', 5.0, 'rigid road (m) before the corridor at which a '
-                'feed vehicle enters', number(0.0, 1e4)),
-        Setting('pace_rate', 0.0, 'run ahead of the bridge at most rate x the wall time since '
-                'registration (0: unpaced; for realtime runs)', number(0.0)),
-    )
+    SETTINGS = node_settings.TRUCK
 
     def __init__(self) -> None:
         super().__init__('vbi_truck')

@@ -131,6 +131,16 @@ class RunReport:
             values[f'rejected/{reason}'] = count
         return values
 
+    def status_line(self) -> Tuple[str, str]:
+        """Return the level (``'ok'``, ``'warn'``, ``'error'``) and the text of the status."""
+        if self.failure:
+            return 'error', self.failure
+        rej, dropped = sum(self.rejected.values()), len(self.dropped)
+        text = (f'{self.state}: step {self.b}/{self.n_steps}, {self.n_active} trucks'
+                + (f', {dropped} dropped' if dropped else '')
+                + (f', {rej} messages rejected' if rej else ''))
+        return ('warn' if (rej or dropped) else 'ok'), text
+
     def wall_s(self, now: float) -> float:
         """Wall s from the start to the end of the run (or to ``now``)."""
         if self.t0 is None:

@@ -14,7 +14,7 @@ from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
 
-from vbi_twin.core.crossings import CrossingResult, Extremes
+from vbi_twin.core.crossings import CROSSING_COLUMNS, CrossingResult, Extremes
 
 #: Columns of ``midspans.csv`` (history keys) and its header.
 HISTORY_COLUMNS = ('t', 'deck_mid', 'deck_mid_static', 'deck_moment', 'deck_moment_static',
@@ -64,6 +64,18 @@ def crossing_text(res: CrossingResult) -> str:
     return (f'crossing {res.index} ({", ".join(sorted(set(res.vehicles)))}): 1+IM = '
             f'{res.impact_factor:.4f}{note}'
             + (f' above the limit {res.limit:g}' if res.exceeds_limit else ''))
+
+
+def crossing_values(res: CrossingResult) -> Tuple[bool, str, Dict[str, Any]]:
+    """
+    Return a finished crossing as a status: warn, its line of text, its CSV row.
+
+    ``warn``: it exceeds its limit or is incomplete; the row: one value per
+    :data:`~vbi_twin.core.crossings.CROSSING_COLUMNS` key, in that order.
+    """
+    row = res.as_row()
+    return (bool(res.exceeds_limit or not res.complete), crossing_text(res),
+            {k: row[k] for k in CROSSING_COLUMNS})
 
 
 def run_problems(*, bridge_failed: str, finished: bool, steps_taken: int, steps_topic: str,
