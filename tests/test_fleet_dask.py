@@ -53,8 +53,8 @@ def test_dask_local_and_an_address_give_the_serial_tables(fleet, tmp_path):
 
 
 def test_unreachable_scheduler_exits_1(fleet, tmp_path, monkeypatch):
-    from vbi_twin.commands import traffic_fleet_run
-    monkeypatch.setattr(traffic_fleet_run, 'DASK_CONNECT_TIMEOUT_S', 1.0)
+    from vbi_twin.study import cluster
+    monkeypatch.setattr(cluster, 'DASK_CONNECT_TIMEOUT_S', 1.0)
     code, _, err = run_cli('traffic', '--fleet', fleet, '--out', tmp_path / 'x.csv',
                            '--scheduler', 'tcp://127.0.0.1:9', '--quiet')
     assert code == 1

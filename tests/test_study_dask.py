@@ -11,7 +11,7 @@ import io
 import pytest
 
 from vbi_twin import cli
-from vbi_twin.study import runner
+from vbi_twin.study import cluster
 
 ARGS = ('study', 'slab-length', '--values', '3,6,9', '--speeds', '60,100',
         '--set', 'deck.n_elements=10', '--set', 'solver.free_vibration=0.2', '--quiet',
@@ -55,7 +55,7 @@ def test_dask_cluster_gives_the_serial_csv(local_cluster, tmp_path):
 
 def test_unreachable_scheduler_is_an_error(tmp_path, monkeypatch):
     pytest.importorskip('distributed', reason='dask.distributed is not installed')
-    monkeypatch.setattr(runner, 'DASK_CONNECT_TIMEOUT_S', 1.0)
+    monkeypatch.setattr(cluster, 'DASK_CONNECT_TIMEOUT_S', 1.0)
     code, _, err = run_cli(*ARGS, '--scheduler', 'tcp://127.0.0.1:9', '--out', tmp_path)
     assert code == 1
     assert 'cannot reach the Dask scheduler' in err

@@ -33,7 +33,7 @@ from vbi_twin.core.errors import ConfigError, VbiError
 from vbi_twin.core.fleet import run_day
 from vbi_twin.core.traffic import vehicles_from_records
 from vbi_twin.io.traffic import FeedStats, read_feed
-from vbi_twin.study.runner import DASK_CONNECT_TIMEOUT_S
+from vbi_twin.study.cluster import dask_client
 
 _LOG = logging.getLogger(__name__)
 
@@ -261,17 +261,8 @@ def _pool(tasks: Sequence[FleetTask], jobs: int, done: Done) -> None:
 
 
 def _dask(tasks: Sequence[FleetTask], address: str, done: Done) -> tuple:
-    try:
-        from distributed import as_completed, Client
-    except ImportError:  # pragma: no cover - declared in the study extra
-        raise ConfigError('--scheduler', address,
-                          'dask.distributed installed (pip install -e .[study])') from None
-    try:
-        client = Client(address, timeout=f'{DASK_CONNECT_TIMEOUT_S}s', set_as_default=False)
-    except (OSError, TimeoutError) as exc:
-        raise FleetRunError(f'cannot reach the Dask scheduler at {address}: {exc}') from None
-    try:
-        workers = max(1, len(client.scheduler_info().get('workers', {})))
+    with dask_client(address, FleetRunError) as (client, workers):
+        from distributed import as_completed
         t0 = time.perf_counter()
         client.run(warm_up, _distinct(tasks))
         warm = time.perf_counter() - t0
@@ -282,8 +273,6 @@ def _dask(tasks: Sequence[FleetTask], address: str, done: Done) -> tuple:
         for fut, res in results:
             done(index[fut.key], res)
         return workers, warm
-    finally:
-        client.close()
 
 
 def run_tasks(tasks: Sequence[FleetTask], scheduler: str = 'serial', jobs: int = 1,

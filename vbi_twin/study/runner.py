@@ -33,13 +33,11 @@ import numpy as np
 from vbi_twin.core.errors import ConfigError, VbiError
 from vbi_twin.core.parametric import Case, CaseResult, plan_chunks, run_chunk, StudyPlan
 from vbi_twin.core.parametric.run import BATCH
+from vbi_twin.study.cluster import dask_client
 
 _LOG = logging.getLogger(__name__)
 
 Progress = Optional[Callable[[int], None]]
-
-#: Seconds to wait for a Dask scheduler before giving up.
-DASK_CONNECT_TIMEOUT_S = 20.0
 
 
 class StudyRunError(VbiError):
@@ -249,17 +247,8 @@ def _run_pool(cases: List[Case], jobs: int, progress: Progress) -> tuple:
 
 
 def _run_dask(cases: List[Case], scheduler: str, progress: Progress) -> tuple:
-    try:
-        from distributed import as_completed, Client
-    except ImportError:  # pragma: no cover - declared in the study extra
-        raise ConfigError('--scheduler', scheduler,
-                          'dask.distributed installed (pip install -e .[study])') from None
-    try:
-        client = Client(scheduler, timeout=f'{DASK_CONNECT_TIMEOUT_S}s', set_as_default=False)
-    except (OSError, TimeoutError) as exc:
-        raise StudyRunError(f'cannot reach the Dask scheduler at {scheduler}: {exc}') from None
-    try:
-        workers = max(1, len(client.scheduler_info().get('workers', {})))
+    with dask_client(scheduler, StudyRunError) as (client, workers):
+        from distributed import as_completed
         t0 = time.perf_counter()
         client.run(warm_up, needs_distress_kernels(cases))
         warm = time.perf_counter() - t0
@@ -274,8 +263,6 @@ def _run_dask(cases: List[Case], scheduler: str, progress: Progress) -> tuple:
         for ch, got in zip(chunks, client.gather(futs)):
             _place(cases, ch, out, got)
         return out, workers, len(chunks), warm
-    finally:
-        client.close()
 
 
 # --------------------------------------------------------------------------- whole studies
