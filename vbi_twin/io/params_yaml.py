@@ -15,34 +15,13 @@ mark (which spreadsheet programs and some editors write).
 from __future__ import annotations
 
 from pathlib import Path
-import re
 from typing import Any, Union
 
 import yaml
 
 from vbi_twin.core.errors import ConfigError
-
-#: The number grammar of config files and ``--set`` values (decimal only).
-NUMBER_GRAMMAR = r'[-+]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][-+]?[0-9]+)?'
-_INT = re.compile(r'[-+]?[0-9]+\Z')
-_FLOAT = re.compile(r'(?:[-+]?(?:[0-9]+\.[0-9]*|\.[0-9]+)(?:[eE][-+]?[0-9]+)?'
-                    r'|[-+]?[0-9]+[eE][-+]?[0-9]+'
-                    r'|[-+]?\.(?:inf|Inf|INF)|\.(?:nan|NaN|NAN))\Z')
-
-
-def to_number(text: str) -> Union[int, float, str]:
-    """Return ``text`` as an int or a float if it is a number of the grammar, else unchanged."""
-    s = text.strip()
-    if _INT.match(s):
-        return int(s)
-    if _FLOAT.match(s):
-        low = s.lower()
-        if low.endswith('.inf'):
-            return float('-inf') if low.startswith('-') else float('inf')
-        if low == '.nan':
-            return float('nan')
-        return float(s)
-    return text
+from vbi_twin.core.number_grammar import (  # noqa: F401 - the grammar, here too
+    FLOAT_PATTERN, INT_PATTERN, NUMBER_GRAMMAR, to_number)
 
 
 class DuplicateKeyError(yaml.constructor.ConstructorError):
@@ -86,8 +65,8 @@ _Loader.yaml_implicit_resolvers = {
     first: [(tag, rx) for tag, rx in resolvers
             if tag not in ('tag:yaml.org,2002:int', 'tag:yaml.org,2002:float')]
     for first, resolvers in yaml.SafeLoader.yaml_implicit_resolvers.items()}
-_Loader.add_implicit_resolver('tag:yaml.org,2002:int', _INT, list('-+0123456789'))
-_Loader.add_implicit_resolver('tag:yaml.org,2002:float', _FLOAT, list('-+0123456789.'))
+_Loader.add_implicit_resolver('tag:yaml.org,2002:int', INT_PATTERN, list('-+0123456789'))
+_Loader.add_implicit_resolver('tag:yaml.org,2002:float', FLOAT_PATTERN, list('-+0123456789.'))
 _Loader.add_constructor('tag:yaml.org,2002:int', _construct_number)
 _Loader.add_constructor('tag:yaml.org,2002:float', _construct_number)
 

@@ -36,6 +36,7 @@ import hashlib
 from typing import Any, Dict, List, Mapping, Optional, Tuple
 
 from vbi_twin.core.config import VbiConfig
+from vbi_twin.core.config_mapping import from_dict, to_dict
 from vbi_twin.core.errors import ConfigError
 
 RUN, HOLD, CONFIG, DIGEST = 'run', 'hold', 'config', 'config_digest'
@@ -118,15 +119,8 @@ def config_for_run(base: VbiConfig, path: str) -> VbiConfig:
     """
     if not path:
         return base
-    from vbi_twin.io.config_files import (  # the same merge as the CLI's --config files
-        _merge, _unwrap_params, from_dict, read_yaml_file, to_dict)
-    data = to_dict(base)
-    params = _unwrap_params(read_yaml_file(path), str(path))
-    for block in ('vehicles', 'sensors'):
-        if block in params:
-            data.pop(block, None)
-    _merge(data, params)
-    return from_dict(data)
+    from vbi_twin.io.config_files import merge_file   # the merge of the CLI's --config files
+    return from_dict(merge_file(to_dict(base), path))
 
 
 def run_model(base: VbiConfig, values: Mapping[str, str]) -> Tuple[VbiConfig, Any]:

@@ -26,7 +26,7 @@ from vbi_twin.core.updating.forward import Crossing, make_crossing, Runner
 from vbi_twin.core.updating.result import Estimate, Fit
 from vbi_twin.core.updating.solve import solve
 from vbi_twin.core.updating.uncertainty import interval, poorly_identified, value_std
-from vbi_twin.io.config_files import to_dict
+from vbi_twin.core.config_mapping import to_dict
 
 _LOG = logging.getLogger(__name__)
 

@@ -5,9 +5,9 @@ A parameter is named by a configuration key in the grammar of ``--set``
 (:func:`vbi_twin.io.config_files.apply_overrides`): ``deck.modulus``, ``soil1.winkler``,
 ``vehicles.<name or index>.speed``, ``vehicles.<name>.axles.<field>.<i>`` (also written
 ``vehicles.<name>.axles.<i>.<field>``) and one entry of a list key, ``solver.damping_ratios.0``.
-Configurations at trial values are built the way ``--set`` builds them (the nested params
-mapping, :func:`~vbi_twin.io.config_files.apply_overrides`, then
-:func:`~vbi_twin.io.config_files.from_dict`), so a key means one thing everywhere.
+Configurations at trial values are built the way ``--set`` builds them (the value put at
+its key's place in the nested params mapping, then
+:func:`~vbi_twin.core.config_mapping.from_dict`), so a key means one thing everywhere.
 
 The estimator works on scaled parameters ``theta``:
 
@@ -34,7 +34,7 @@ from vbi_twin.core.config import VbiConfig
 from vbi_twin.core.errors import ConfigError
 from vbi_twin.core.parameters import Param, param_for
 from vbi_twin.core.vehicles import vehicle_axles
-from vbi_twin.io.config_files import apply_overrides, from_dict
+from vbi_twin.core.config_mapping import from_dict
 
 _SIDES = ('slab1', 'slab2', 'soil1', 'soil2')
 _EXAMPLES = 'e.g. deck.modulus, soil1.winkler, solver.damping_ratios.0'
@@ -180,7 +180,7 @@ def resolve(cfg: VbiConfig, data: Dict[str, Any], names: Sequence[str]) -> List[
     cfg : VbiConfig
         The configuration (start values).
     data : dict
-        Its nested params mapping (:func:`vbi_twin.io.config_files.to_dict`); preset vehicles
+        Its nested params mapping (:func:`vbi_twin.core.config_mapping.to_dict`); preset vehicles
         whose axle fields are parameters get their axles (:func:`expand_axles`, in place).
     names : sequence of str
         The parameter keys.
@@ -231,17 +231,21 @@ def resolve(cfg: VbiConfig, data: Dict[str, Any], names: Sequence[str]) -> List[
     return out
 
 
-def _put(data: Dict[str, Any], key: ParamKey, value: float) -> str:
-    """Return the ``--set`` text that sets ``key`` to ``value`` in ``data``."""
-    dotted = '.'.join(key.path)
-    if key.index is None:
-        return f'{dotted}={float(value)!r}'
+def _put(data: Dict[str, Any], key: ParamKey, value: float) -> None:
+    """Set ``key`` to ``value`` in the nested mapping ``data`` (one entry of a list key)."""
     node: Any = data
-    for p in key.path:
-        node = node[p]
-    items = list(node) if isinstance(node, (list, tuple)) else [node]
+    for p in key.path[:-1]:
+        nxt = node.get(p)
+        if not isinstance(nxt, dict):
+            nxt = node[p] = {}
+        node = nxt
+    last = key.path[-1]
+    if key.index is None:
+        node[last] = float(value)
+        return
+    items = list(node[last]) if isinstance(node[last], (list, tuple)) else [node[last]]
     items[key.index] = float(value)
-    return f'{dotted}=[' + ', '.join(repr(float(v)) for v in items) + ']'
+    node[last] = items
 
 
 def config_at(data: Dict[str, Any], keys: Sequence[ParamKey],
@@ -249,9 +253,9 @@ def config_at(data: Dict[str, Any], keys: Sequence[ParamKey],
     """
     Return the configuration with ``keys`` at scaled values ``theta``.
 
-    ``data`` is the nested params mapping of the start (not changed); the values are put as
-    ``--set`` strings (:func:`~vbi_twin.io.config_files.apply_overrides`) and the mapping is
-    validated into a :class:`VbiConfig` (:func:`~vbi_twin.io.config_files.from_dict`).
+    ``data`` is the nested params mapping of the start (not changed); the values are put at
+    their keys' places (as ``--set`` puts them) and the mapping is validated into a
+    :class:`VbiConfig` (:func:`~vbi_twin.core.config_mapping.from_dict`).
 
     Raises
     ------
@@ -261,7 +265,7 @@ def config_at(data: Dict[str, Any], keys: Sequence[ParamKey],
     """
     work = copy.deepcopy(data)
     for key, t in zip(keys, theta):
-        apply_overrides(work, [_put(work, key, key.value(float(t)))])
+        _put(work, key, key.value(float(t)))
     return from_dict(work)
 
 
