@@ -57,7 +57,8 @@ UNIT := -m unit -n $(UNIT_JOBS) --dist loadfile
 
 # Two tiers (markers assigned in tests/conftest.py; every test is in exactly one): the unit tier
 # first, for fast feedback, then the integration tier (node launches, a live DDS graph, Dask,
-# OpenSees, the rerun viewer, the linters). Both run even if the first fails. pytest exits 5
+# OpenSees, the rerun viewer, the linters, child processes, whole studies and long runs). Both
+# run even if the first fails. pytest exits 5
 # when a tier selects no test: not a failure of that tier, but a run in which neither tier ran
 # a test fails.
 test: venv js sysdeps
@@ -71,7 +72,7 @@ test: venv js sysdeps
 		*) exit 1;; \
 	esac
 
-# The unit tier alone: no ROS processes, no Dask, OpenSees or viewer.
+# The unit tier alone: no ROS processes, no child processes, no Dask, OpenSees or viewer.
 test-fast: venv js
 	$(VPY) -m pytest -q $(UNIT) tests
 
