@@ -72,7 +72,7 @@ def _destroy_test_nodes(request, monkeypatch):
 # Every test is in exactly one tier (markers registered in setup.cfg):
 #   unit         no ROS processes, no child process, no run of more than a few seconds: the
 #                protocol machines, codecs, config, core, readers; `make test-fast` (pytest -m
-#                unit), under 90 s on two cores with a warm numba cache
+#                unit), kept to seconds per file
 #   integration  launches of the nodes, a live DDS graph in the test process, Dask, OpenSees, the
 #                rerun binary and the headless viewer, the linters, child processes (the CLI, a
 #                fresh interpreter, Node.js, process pools), whole studies and long runs
