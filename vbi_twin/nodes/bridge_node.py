@@ -268,8 +268,7 @@ class BridgeNode(TwinNode):
         values.update(self.status_extra())
         rej, dropped = sum(p.rejected.values()), [self.names[v] for v in p.dropped]
         level, text = p.status_line()
-        level = {'ok': m.DiagnosticStatus.OK, 'warn': m.DiagnosticStatus.WARN,
-                 'error': m.DiagnosticStatus.ERROR}[level]
+        level = m.LEVELS[level]
         name = f'{self.status_name()}: coupling'
         self.pub_status.publish(m.diagnostic(name, m.BRIDGE_ID, level, text, values))
         values.update({

@@ -194,6 +194,11 @@ def joint_state(stamp: Time, names: List[str], position: Optional[np.ndarray] = 
     return msg
 
 
+#: DiagnosticStatus levels by the protocol machines' names for them.
+LEVELS = {'ok': DiagnosticStatus.OK, 'warn': DiagnosticStatus.WARN,
+          'error': DiagnosticStatus.ERROR}
+
+
 def diagnostic(name: str, hardware_id: str, level: bytes, message: str,
                values: Dict[str, object]) -> DiagnosticStatus:
     """One DiagnosticStatus (``level``: ``DiagnosticStatus.OK`` ...) with text key/values."""

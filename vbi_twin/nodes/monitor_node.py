@@ -56,8 +56,6 @@ HARDWARE_ID = m.MONITOR_ID
 QUEUE = 256
 #: Wall s the finished monitor waits for its readers (a recorder) to acknowledge its results.
 RESULTS_ACK_TIMEOUT = 10.0
-_LEVELS = {'ok': DiagnosticStatus.OK, 'warn': DiagnosticStatus.WARN,
-           'error': DiagnosticStatus.ERROR}
 
 
 class MonitorNode(TwinNode):
@@ -255,7 +253,7 @@ class MonitorNode(TwinNode):
 
     def _publish_diagnostics(self) -> None:
         level, message, values = self.state.diagnostics()
-        status = m.diagnostic(f'{self.status_name()}: impact factor', HARDWARE_ID, _LEVELS[level],
+        status = m.diagnostic(f'{self.status_name()}: impact factor', HARDWARE_ID, m.LEVELS[level],
                               message, values)
         stamp = m.step_stamp(self.state.steps, self.dt)
         self._send(self.pub_diag, m.diagnostic_array(stamp, [status]))
