@@ -31,17 +31,19 @@ from sensor_msgs.msg import JointState
 
 from vbi_twin import cdr
 from vbi_twin.cdr import clock_bytes, Decoded, JointStateLayout, PolygonLayout  # noqa: F401
+from vbi_twin.protocol.monitor_report import crossing_values
 from vbi_twin.protocol.blocks import (  # noqa: F401 - re-exported for the nodes
     AxleGroup, AxleIndex, axle_ids, Rejected, split_axle_id)
+from vbi_twin.qos import (
+    ALIVE_QOS as ALIVE_SPEC, CLOCK_QOS as CLOCK_SPEC, DIAG_QOS as DIAG_SPEC,
+    EXCHANGE_QOS as EXCHANGE_SPEC, LATCHED_QOS as LATCHED_SPEC, LIVENESS_QOS as LIVENESS_SPEC,
+    QosSpec, SLOW_QOS as SLOW_SPEC, STEP_QOS as STEP_SPEC)
 from vbi_twin.topics import (  # noqa: F401 - re-exported for the nodes
-    ALIVE_QOS as ALIVE_SPEC, AXLES, AXLES_BLOCK, AXLES_NEXT, BRIDGE_ID, BRIDGE_STATUS, CLOCK,
-    CLOCK_QOS as CLOCK_SPEC, CROSSINGS, DIAG_QOS as DIAG_SPEC, DIAGNOSTICS, DROPPED_TRUCK,
-    EXCHANGE_QOS as EXCHANGE_SPEC, FRAME, IMPACT, IMPACT_CROSSING, LOADS_EVERY, MALFORMED,
-    MIDSPAN, MONITOR_ID, NEGATIVE_LOAD, NON_FINITE, OUT_OF_ORDER, QosSpec, REJECT_REASONS,
-    shape_topic, SLOW_QOS as SLOW_SPEC, STEP_QOS as STEP_SPEC, STEPS, SURFACE, SURFACE_BLOCK,
-    SURFACE_SLOPE, TRAFFIC_LOADS, TRAFFIC_RECORDS, TRAFFIC_VEHICLES, TRUCK_ID,
+    AXLES, AXLES_BLOCK, AXLES_NEXT, BRIDGE_ID, BRIDGE_STATUS, CLOCK, CROSSINGS, DIAGNOSTICS,
+    DROPPED_TRUCK, FRAME, IMPACT, IMPACT_CROSSING, LOADS_EVERY, MALFORMED, MIDSPAN, MONITOR_ID,
+    NEGATIVE_LOAD, NON_FINITE, OUT_OF_ORDER, REJECT_REASONS, shape_topic, STEPS, SURFACE,
+    SURFACE_BLOCK, SURFACE_SLOPE, TRAFFIC_LOADS, TRAFFIC_RECORDS, TRAFFIC_VEHICLES, TRUCK_ID,
     truck_state_topic, TRUCK_STATUS, UNKNOWN_TRUCK)
-from vbi_twin.topics import LATCHED_QOS as LATCHED_SPEC, LIVENESS_QOS as LIVENESS_SPEC
 
 RCLError = rclpy_implementation.RCLError
 
@@ -54,7 +56,7 @@ _DURABILITY = {'volatile': DurabilityPolicy.VOLATILE,
 
 
 def rclpy_qos(spec: QosSpec) -> QoSProfile:
-    """Return the rclpy profile of a :class:`~vbi_twin.topics.QosSpec` (its four policies)."""
+    """Return the rclpy profile of a :class:`~vbi_twin.qos.QosSpec` (its four policies)."""
     return QoSProfile(history=_HISTORY[spec.history], depth=spec.depth,
                       reliability=_RELIABILITY[spec.reliability],
                       durability=_DURABILITY[spec.durability])
@@ -192,6 +194,11 @@ def joint_state(stamp: Time, names: List[str], position: Optional[np.ndarray] = 
     return msg
 
 
+#: DiagnosticStatus levels by the protocol machines' names for them.
+LEVELS = {'ok': DiagnosticStatus.OK, 'warn': DiagnosticStatus.WARN,
+          'error': DiagnosticStatus.ERROR}
+
+
 def diagnostic(name: str, hardware_id: str, level: bytes, message: str,
                values: Dict[str, object]) -> DiagnosticStatus:
     """One DiagnosticStatus (``level``: ``DiagnosticStatus.OK`` ...) with text key/values."""
@@ -255,3 +262,16 @@ def check_joint_state(msg: Any, need: Tuple[str, ...]) -> None:
         total = float(values.sum()) if isinstance(values, np.ndarray) else sum(values)
         if not math.isfinite(total):  # NaN and inf propagate through the sum
             raise Rejected(NON_FINITE, f'{fname} holds NaN or inf')
+
+
+def crossing_status(res: Any) -> DiagnosticStatus:
+    """
+    Return the typed form of a finished crossing (:data:`vbi_twin.topics.CROSSING_STATUS`).
+
+    ``values``: one KeyValue per :data:`~vbi_twin.core.crossings.CROSSING_COLUMNS` key in that
+    order (numbers as ``repr`` text, ``nan`` where none, booleans ``true``/``false``); level
+    WARN when the crossing exceeds its limit or is incomplete, OK otherwise.
+    """
+    warn, text, values = crossing_values(res)
+    return diagnostic(f'crossing {res.index}', MONITOR_ID,
+                      DiagnosticStatus.WARN if warn else DiagnosticStatus.OK, text, values)
