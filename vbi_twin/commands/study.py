@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import time
 from typing import List
 
 from vbi_twin.commands.common import add_config_args, config_from_args
@@ -129,9 +130,18 @@ def check_scheduler(address: str) -> None:
         raise ConfigError('--scheduler', address, allowed)
 
 
+def _phase(phases: dict, name: str, t0: float) -> float:
+    """Record the wall time (s) of phase ``name`` since ``t0``; return the time now."""
+    now = time.perf_counter()
+    phases[name] = now - t0
+    return now
+
+
 def cmd_study(args: argparse.Namespace) -> int:
     """Plan, run, write, plot and report; return the exit code."""
     from vbi_twin.study import report, runner
+    phases = {}
+    t_phase = time.perf_counter()
     base = config_from_args(args)
     if args.name == VEHICLE_MODEL:
         if args.values:
@@ -168,6 +178,7 @@ def cmd_study(args: argparse.Namespace) -> int:
                                 run_in=args.run_in, voids=voids,
                                 slab_lengths=slab_lengths))
     out = check_output_dir('--out', args.out)
+    t_phase = _phase(phases, 'plan', t_phase)
     jobs = args.jobs if args.jobs is not None else runner.default_jobs()
     n = sum(len(p.cases) for p in plans)
     bar = None
@@ -183,6 +194,7 @@ def cmd_study(args: argparse.Namespace) -> int:
     finally:
         if bar is not None:
             bar.close()
+    t_phase = _phase(phases, 'runs', t_phase)
     tables = {}
     for run in runs:
         name = run.plan.spec.name
@@ -194,19 +206,22 @@ def cmd_study(args: argparse.Namespace) -> int:
             from vbi_twin.core.parametric import roughness_summary
             tables[name].append(runner.write_csv(out / 'roughness_summary.csv',
                                                  roughness_summary(run.rows)))
+    t_phase = _phase(phases, 'csv', t_phase)
     figures = {}
     if not args.no_plots:
         from vbi_twin.study.figures import draw_figures
         figures = draw_figures(runs, out, 1 if args.scheduler else jobs)
+    t_phase = _phase(phases, 'figures', t_phase)
     written = [p for run in runs for p in tables[run.plan.spec.name]
                + figures.get(run.plan.spec.name, [])]
+    written.append(report.write_report(out, runs, info, base, args.name,
+                                       None if args.no_plots else figures))
+    _phase(phases, 'report', t_phase)
     meta = {'study': args.name, 'mode': info.mode, 'workers': info.workers,
             'chunks': info.chunks, 'runs': info.runs, 'wall_s': info.wall_s,
             'warm_up_s': info.warm_up_s, 'runs_per_s': info.runs_per_s,
-            'sides': report.side_meta(base)}
+            'sides': report.side_meta(base), 'phases_s': phases, 'studies': info.studies}
     (out / 'run_info.json').write_text(json.dumps(meta, indent=2) + '\n')
-    written.append(report.write_report(out, runs, info, base, args.name,
-                                       None if args.no_plots else figures))
     if not args.quiet:
         sys.stdout.write(f'{info.runs} runs ({info.mode}, {info.workers} worker'
                          f'{"s" if info.workers != 1 else ""}, {info.chunks} chunks) in '

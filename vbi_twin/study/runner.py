@@ -19,7 +19,7 @@ from __future__ import annotations
 import concurrent.futures
 import contextlib
 import csv
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 import logging
 import math
 import multiprocessing
@@ -32,6 +32,7 @@ import numpy as np
 
 from vbi_twin.core.errors import ConfigError, VbiError
 from vbi_twin.core.parametric import Case, CaseResult, plan_chunks, run_chunk, StudyPlan
+from vbi_twin.core.parametric.spec import run_key
 from vbi_twin.core.parametric.run import BATCH
 
 _LOG = logging.getLogger(__name__)
@@ -65,6 +66,11 @@ class RunInfo:
         Wall time of the whole batch, warm-up included (s).
     warm_up_s : float
         Time spent loading or compiling the kernels before the runs (s).
+    studies : dict
+        Per study name: ``runs`` (cases), ``distinct`` (the runs they need: cases with the
+        same :func:`~vbi_twin.core.parametric.spec.run_key` share one, also across studies)
+        and ``cpu_s`` (CPU seconds of the processes that ran them, from
+        :attr:`CaseResult.cpu_s`); filled by :func:`execute`.
 
     """
 
@@ -74,6 +80,7 @@ class RunInfo:
     runs: int
     wall_s: float
     warm_up_s: float
+    studies: Dict[str, Dict[str, float]] = field(default_factory=dict)
 
     @property
     def runs_per_s(self) -> float:
@@ -315,8 +322,13 @@ def execute(plans: Sequence[StudyPlan], jobs: int = 1, scheduler: Optional[str] 
     results, info = run_cases(flat, jobs, scheduler, progress)
     out, k = [], 0
     for p in plans:
-        out.append(StudyRun(p, results[k:k + len(p.cases)]))
+        got = results[k:k + len(p.cases)]
+        out.append(StudyRun(p, got))
         k += len(p.cases)
+        entry = info.studies.setdefault(p.spec.name, {'runs': 0, 'distinct': 0, 'cpu_s': 0.0})
+        entry['runs'] += len(p.cases)
+        entry['distinct'] += len({run_key(c) for c in p.cases})
+        entry['cpu_s'] += sum(r.cpu_s for r in got)
     return out, info
 
 

@@ -26,8 +26,8 @@ from vbi_twin.core.parametric.spec import (AASHTO_LIMIT, Case, CaseResult, DEFAU
                                            DEFAULT_DEPTHS, DEFAULT_ROUGH_PATCH, DEFAULT_RUN_IN,
                                            DEFAULT_SEEDS, DIAGNOSTIC_SOIL_MODULUS, grid,
                                            HL93_NOMINAL_LOADS, KMH_PER_MS, PAPER_SPEEDS_KMH,
-                                           parse_speeds, parse_values, SPECS, STUDY_NAMES,
-                                           StudyPlan, StudySpec, Variant)
+                                           parse_speeds, parse_values, run_key, SPECS,
+                                           STUDY_NAMES, StudyPlan, StudySpec, Variant)
 
 __all__ = [
     'AASHTO_LIMIT', 'Case', 'CaseResult', 'Comparison', 'DEFAULT_CLASSES', 'DEFAULT_DEPTHS',
@@ -39,6 +39,6 @@ __all__ = [
     'StudySpec', 'Variant', 'curves', 'diagnostic_variants', 'estimated_cost', 'grid',
     'history_values', 'mapping_metrics', 'mapping_variants', 'paper_comparison',
     'parse_speeds', 'parse_values', 'percentile95', 'plan_chunks', 'plan_study',
-    'roughness_base', 'roughness_summary', 'run_case', 'run_chunk', 'soil_label',
+    'roughness_base', 'roughness_summary', 'run_case', 'run_chunk', 'run_key', 'soil_label',
     'speed_variants', 'structure_key', 'variant_curve', 'with_speed',
 ]

@@ -20,8 +20,8 @@ from vbi_twin.core.parametric.distress import (DEFAULT_SLAB_LENGTHS, DEFAULT_VOI
 from vbi_twin.core.parametric.spec import (Case, DEFAULT_CLASSES, DEFAULT_DEPTHS,
                                            DEFAULT_ROUGH_PATCH, DEFAULT_RUN_IN,
                                            DEFAULT_SEEDS, DIAGNOSTIC_SOIL_MODULUS,
-                                           KMH_PER_MS, PAPER_SPEEDS_KMH, parse_speeds, SPECS,
-                                           STUDY_NAMES, StudyPlan, StudySpec, Variant)
+                                           KMH_PER_MS, PAPER_SPEEDS_KMH, parse_speeds, run_key,
+                                           SPECS, STUDY_NAMES, StudyPlan, StudySpec, Variant)
 from vbi_twin.core.validation import yang_config
 from vbi_twin.core.vehicles import vehicle_axles
 
@@ -308,20 +308,29 @@ def plan_chunks(cases: Sequence[Case], jobs: int) -> List[List[int]]:
 
     Cases with the same :func:`structure_key` go to the same chunk (the worker builds and
     factors the matrices once); groups larger than about ``n / (4 jobs)`` or
-    :data:`MAX_CHUNK` cases are split so that the workers stay busy.  Chunks are returned most
-    expensive first (longest-processing-time order); results are put back in case order by
-    the caller, so the chunking never changes the output.
+    :data:`MAX_CHUNK` cases are split so that the workers stay busy, never between cases
+    that need the same run (:func:`~.spec.run_key`, run once).  Chunks are returned most
+    expensive first (longest-processing-time order, a run counted once); results are put back
+    in case order by the caller, so the chunking never changes the output.
     """
     jobs = max(1, int(jobs))
-    groups: Dict[tuple, List[int]] = {}
+    groups: Dict[tuple, Dict[tuple, List[int]]] = {}
     for i, c in enumerate(cases):
-        groups.setdefault(structure_key(c.config), []).append(i)
+        groups.setdefault(structure_key(c.config), {}).setdefault(run_key(c), []).append(i)
     target = max(1, min(MAX_CHUNK, math.ceil(len(cases) / (4 * jobs)))) if jobs > 1 \
         else max(1, len(cases))
     chunks: List[List[int]] = []
-    for idx in groups.values():
-        for k in range(0, len(idx), target):
-            chunks.append(idx[k:k + target])
-    cost = [sum(estimated_cost(cases[i]) for i in ch) for ch in chunks]
-    order = sorted(range(len(chunks)), key=lambda k: (-cost[k], chunks[k][0]))
-    return [chunks[k] for k in order]
+    cost: List[float] = []
+    for units in groups.values():
+        chunk: List[int] = []
+        for idx in units.values():
+            if chunk and len(chunk) + len(idx) > target:
+                chunks.append(chunk)
+                chunk = []
+            chunk.extend(idx)
+        chunks.append(chunk)
+    for ch in chunks:
+        seen = {run_key(cases[i]): i for i in ch}
+        cost.append(sum(estimated_cost(cases[i]) for i in seen.values()))
+    order = sorted(range(len(chunks)), key=lambda k: (-cost[k], min(chunks[k])))
+    return [sorted(chunks[k]) for k in order]

@@ -4,7 +4,8 @@ Running the cases of a study: the coupled runs and their flat result rows.
 :func:`run_case` runs one case through :func:`vbi_twin.core.simulate.simulate` (the one
 driver loop); :func:`run_chunk` runs the cases that share a structural model together
 through :func:`vbi_twin.core.batch.simulate_group` (the same numbers, bit for bit), in
-batches of at most :data:`BATCH`, and the others one by one.  The start variants of the
+batches of at most :data:`BATCH`, and the others one by one; cases that need the same run
+(:func:`~.spec.run_key`: the same configuration and start) take it once.  The start variants of the
 diagnostics study change the model (``on-slab``: the vehicles moved) or the initial state
 (``dropped``: suspension springs unloaded at t = 0, run one by one).
 """
@@ -13,6 +14,7 @@ from __future__ import annotations
 
 from dataclasses import replace
 import math
+import time
 from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
@@ -23,7 +25,7 @@ from vbi_twin.core.foundation import foundation_for
 from vbi_twin.core.impact import impact_factor
 from vbi_twin.core.responses import quasi_static
 from vbi_twin.core.model import build_model, Model
-from vbi_twin.core.parametric.spec import Case, CaseResult, HL93_NOMINAL_LOADS
+from vbi_twin.core.parametric.spec import Case, CaseResult, HL93_NOMINAL_LOADS, run_key
 from vbi_twin.core.simulate import initial_state, Result, simulate
 
 #: Most scenarios advanced together by one batched run.
@@ -189,30 +191,51 @@ def _case_result(case: Case, model: Model, res: Result) -> CaseResult:
     return CaseResult(case.index, row, hist)
 
 
+def _finish(cases: Sequence[Case], idx: Sequence[int], model: Model, res: Result,
+            out: List[Optional[CaseResult]], cpu_s: float) -> None:
+    """Put the rows of the cases ``idx`` (one run ``res``) into ``out``, with their CPU time."""
+    for n, i in enumerate(idx):
+        t0 = time.process_time()
+        r = _case_result(cases[i], model, res)
+        out[i] = replace(r, cpu_s=(cpu_s if n == 0 else 0.0) + time.process_time() - t0)
+
+
 def run_chunk(cases: Sequence[Case]) -> List[CaseResult]:
     """
     Run cases in this process and return their results in order.
 
-    Cases whose models share :func:`~vbi_twin.core.batch.batch_key` run together in batches
-    of at most :data:`BATCH` (:func:`~vbi_twin.core.batch.simulate_group`); the ``dropped``
-    start, the iterated coupling and tensionless slabs run one by one.  The rows are those
-    of :func:`run_case`, byte for byte.
+    Cases with the same :func:`~.spec.run_key` take one run.  Those whose models share
+    :func:`~vbi_twin.core.batch.batch_key` run together in batches of at most :data:`BATCH`
+    (:func:`~vbi_twin.core.batch.simulate_group`); the ``dropped`` start, the iterated
+    coupling and tensionless slabs run one by one.  The rows are those of :func:`run_case`,
+    byte for byte.
     """
     out: List[Optional[CaseResult]] = [None] * len(cases)
-    groups: Dict[str, List[Tuple[int, Model]]] = {}
+    twins: Dict[tuple, List[int]] = {}
     for i, case in enumerate(cases):
+        twins.setdefault(run_key(case), []).append(i)
+    groups: Dict[str, List[Tuple[List[int], Model, float]]] = {}
+    for idx in twins.values():
+        t0 = time.process_time()
+        case = cases[idx[0]]
         model = _model_of(case)
         if case.start == 'dropped' or not_batched(model):
-            out[i] = _case_result(case, model, _simulate(case, model))
+            res = _simulate(case, model)
+            _finish(cases, idx, model, res, out, time.process_time() - t0)
         else:
-            groups.setdefault(batch_key(model), []).append((i, model))
+            groups.setdefault(batch_key(model), []).append((idx, model,
+                                                            time.process_time() - t0))
     for members in groups.values():
         for k in range(0, len(members), BATCH):
             part = members[k:k + BATCH]
+            t0 = time.process_time()
             if len(part) == 1:          # a batch of one costs more than the single run
-                i, model = part[0]
-                out[i] = _case_result(cases[i], model, _simulate(cases[i], model))
+                idx, model, built = part[0]
+                res = _simulate(cases[idx[0]], model)
+                _finish(cases, idx, model, res, out, built + time.process_time() - t0)
                 continue
-            for (i, model), res in zip(part, simulate_group([m for _, m in part])):
-                out[i] = _case_result(cases[i], model, res)
+            results = simulate_group([m for _, m, _ in part])
+            per_step = (time.process_time() - t0) / sum(m.n_steps for _, m, _ in part)
+            for (idx, model, built), res in zip(part, results):
+                _finish(cases, idx, model, res, out, built + per_step * model.n_steps)
     return [r for r in out if r is not None]

@@ -197,6 +197,16 @@ class Case:
     sides: bool = False
 
 
+def run_key(case: Case) -> tuple:
+    """
+    Return the key of the run a case needs: cases with equal keys have the same results.
+
+    The configuration and the start condition fix a run bit for bit (the rows differ only
+    in the case's own identification columns).
+    """
+    return (case.config, case.start)
+
+
 @dataclass(frozen=True)
 class CaseResult:
     """
@@ -211,12 +221,17 @@ class CaseResult:
     history : dict or None
         ``t``, ``deck_mid``, ``deck_mid_static``, ``slab1_mid``, ``slab2_mid`` (s, m) for
         history cases.
+    cpu_s : float
+        CPU time of the process that ran the case (s): its own run, or its share of a batch
+        in proportion to its steps; 0 for a case that took the run of an identical one.  For
+        the profile (``run_info.json``), never in the rows.
 
     """
 
     index: int
     row: Dict[str, Any]
     history: Optional[Dict[str, np.ndarray]] = None
+    cpu_s: float = 0.0
 
 
 @dataclass(frozen=True)
