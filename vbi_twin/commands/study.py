@@ -189,8 +189,14 @@ def cmd_study(args: argparse.Namespace) -> int:
         bar = tqdm.tqdm(total=n, file=sys.stderr, unit='run', desc=args.name, leave=False,
                         dynamic_ncols=True)
         progress = bar.update
+    finish = None
+    if not args.no_plots and not args.scheduler and jobs > 1:
+        import functools
+        from vbi_twin.study import plots  # noqa: F401  (imported once, before the fork)
+        from vbi_twin.study.figures import draw_study
+        finish = functools.partial(draw_study, out=out)   # on the workers, beside the runs
     try:
-        runs, info = runner.execute(plans, jobs, args.scheduler, progress)
+        runs, info = runner.execute(plans, jobs, args.scheduler, progress, finish)
     finally:
         if bar is not None:
             bar.close()
@@ -208,9 +214,11 @@ def cmd_study(args: argparse.Namespace) -> int:
                                                  roughness_summary(run.rows)))
     t_phase = _phase(phases, 'csv', t_phase)
     figures = {}
-    if not args.no_plots:
+    if finish is not None:
+        figures = {run.plan.spec.name: run.finished for run in runs}
+    elif not args.no_plots:
         from vbi_twin.study.figures import draw_figures
-        figures = draw_figures(runs, out, 1 if args.scheduler else jobs)
+        figures = draw_figures(runs, out, 1)
     t_phase = _phase(phases, 'figures', t_phase)
     written = [p for run in runs for p in tables[run.plan.spec.name]
                + figures.get(run.plan.spec.name, [])]

@@ -18,9 +18,13 @@ from vbi_twin.study.runner import _fork_context, StudyRun
 _COST = {'settlement': 5, 'soil-modulus': 4, 'shear-stiffness': 3, 'slab-length': 3}
 
 
-def _draw(run: StudyRun, out: Path) -> List[Path]:
+def draw_study(run: StudyRun, out: Path) -> List[Path]:
+    """Draw the figures of one study into ``out``; return their paths."""
     from vbi_twin.study import plots
     return plots.plot_study(run, out)
+
+
+_draw = draw_study
 
 
 def draw_figures(runs: Sequence[StudyRun], out: Path, jobs: int = 1) -> Dict[str, List[Path]]:

@@ -9,7 +9,8 @@ of a chunk together in one batched run, :func:`vbi_twin.core.parametric.run_chun
 results are put back by their position in the input.
 
 The local pool forks the workers (where the platform has ``fork``) after compiling or loading
-the numba kernels once in the parent, so that no worker compiles them again; Dask workers
+the numba kernels once in the parent (:mod:`vbi_twin.study.warm`), so that no worker compiles
+them again; Dask workers
 are separate interpreters and load the kernels themselves (from the numba on-disk cache when
 ``NUMBA_CACHE_DIR`` is warm, otherwise they compile, ~10-20 s each).
 """
@@ -18,21 +19,19 @@ from __future__ import annotations
 
 import concurrent.futures
 import contextlib
-import csv
 from dataclasses import dataclass, field
 import logging
 import math
 import multiprocessing
 import os
-from pathlib import Path
 import time
-from typing import Any, Callable, Dict, List, Optional, Sequence, Union
-
-import numpy as np
+from typing import Any, Callable, Dict, List, Optional, Sequence
 
 from vbi_twin.core.errors import ConfigError, VbiError
 from vbi_twin.core.parametric import Case, CaseResult, plan_chunks, run_chunk, StudyPlan
 from vbi_twin.core.parametric.spec import run_key
+from vbi_twin.study.tables import read_csv, write_csv, write_history_csv  # noqa: F401
+from vbi_twin.study.warm import needs_distress_kernels, warm_up
 from vbi_twin.core.parametric.run import BATCH
 
 _LOG = logging.getLogger(__name__)
@@ -134,38 +133,15 @@ def _unwrap(exc: BaseException) -> BaseException:
     return exc
 
 
-def needs_distress_kernels(cases: Sequence[Case]) -> bool:
-    """Whether some case has wheels on tyres or a tensionless slab (kernels of their own)."""
-    from vbi_twin.core.parametric import any_tyres
-    return any(any_tyres(c.config) or c.config.soil_of(1).tensionless
-               or c.config.soil_of(2).tensionless for c in cases)
-
-
-def warm_up(distress: bool = False) -> float:
-    """
-    Compile (or load from the numba cache) the kernels in this process; return seconds.
-
-    ``distress`` adds the kernels of wheels on tyres and of tensionless slabs (a small
-    corridor with both), so that forked workers do not each compile them.
-    """
-    from vbi_twin.core.config import VbiConfig, with_overrides
-    from vbi_twin.core.model import build_model
-    from vbi_twin.core.simulate import warm_up as warm_kernels
-    from vbi_twin.core.validation import yang_config
-    t0 = time.perf_counter()
-    with single_threaded_blas():
-        warm_kernels(build_model(yang_config('sprung_mass', n_elements=2, free_vibration=0.0)))
-        if distress:
-            cfg = with_overrides(VbiConfig(), {
-                'deck.n_elements': 4, 'slab.n_elements': 2, 'soil.tensionless': True,
-                'solver.tyres': True, 'solver.free_vibration': 0.0})
-            warm_kernels(build_model(cfg))
-    return time.perf_counter() - t0
-
-
 def _fork_context() -> Any:
     methods = multiprocessing.get_all_start_methods()
     return multiprocessing.get_context('fork' if 'fork' in methods else None)
+
+
+#: Follow-up work of a pool run: called with the results placed so far (None: not yet), it
+#: returns tasks ``(key, function, args)`` for the pool; :func:`_run_pool` returns
+#: ``{key: function(*args)}``.
+Follow = Optional[Callable[[Sequence[Optional[CaseResult]]], List[tuple]]]
 
 
 def run_cases(cases: Sequence[Case], jobs: int = 1, scheduler: Optional[str] = None,
@@ -192,23 +168,29 @@ def run_cases(cases: Sequence[Case], jobs: int = 1, scheduler: Optional[str] = N
         When the Dask cluster cannot be reached.
 
     """
+    results, info, _ = _checked(cases, jobs, scheduler, progress)
+    return results, info
+
+
+def _checked(cases: Sequence[Case], jobs: int, scheduler: Optional[str], progress: Progress,
+             follow: Follow = None) -> tuple:
     if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
         raise ConfigError('--jobs', jobs, 'an integer >= 1')
     t0 = time.perf_counter()
-    cases = list(cases)
     try:
-        return _run_cases(cases, jobs, scheduler, progress, t0)
+        return _run_cases(list(cases), jobs, scheduler, progress, t0, follow)
     except _WorkerConfigError as exc:
         raise _unwrap(exc) from None
 
 
 def _run_cases(cases: List[Case], jobs: int, scheduler: Optional[str], progress: Progress,
-               t0: float) -> tuple:
+               t0: float, follow: Follow = None) -> tuple:
+    extra: Dict[Any, Any] = {}
     if scheduler:
         results, workers, n_chunks, warm = _run_dask(cases, scheduler, progress)
         mode = 'dask'
     elif jobs > 1 and len(cases) > 1:
-        results, n_chunks, warm = _run_pool(cases, jobs, progress)
+        results, n_chunks, warm, extra = _run_pool(cases, jobs, progress, follow)
         workers, mode = jobs, 'processes'
     else:
         warm = 0.0
@@ -225,7 +207,7 @@ def _run_cases(cases: List[Case], jobs: int, scheduler: Optional[str], progress:
     info = RunInfo(mode, workers, n_chunks, len(cases), time.perf_counter() - t0, warm)
     _LOG.info('%d runs, %s x %d, %d chunks, %.2f s (%.1f runs/s)', info.runs, mode, workers,
               n_chunks, info.wall_s, info.runs_per_s)
-    return results, info
+    return results, info, extra
 
 
 def _place(cases: Sequence[Case], chunk: List[int], out: List[Optional[CaseResult]],
@@ -236,23 +218,44 @@ def _place(cases: Sequence[Case], chunk: List[int], out: List[Optional[CaseResul
         out[i] = r
 
 
-def _run_pool(cases: List[Case], jobs: int, progress: Progress) -> tuple:
+def _run_pool(cases: List[Case], jobs: int, progress: Progress, follow: Follow = None) -> tuple:
+    """
+    Run the chunks on ``jobs`` forked workers; return ``(results, chunks, warm-up s, extra)``.
+
+    Chunks go out as workers free up (2 per worker in flight), so that the tasks of
+    ``follow`` (e.g. a finished study's figures) run as soon as it returns them, beside the
+    remaining chunks.
+    """
     chunks = plan_chunks(cases, jobs)
     warm = warm_up(needs_distress_kernels(cases))  # the forked workers inherit them
     out: List[Optional[CaseResult]] = [None] * len(cases)
+    queue = list(reversed(chunks))
+    running: Dict[concurrent.futures.Future, Any] = {}
+    extra: Dict[Any, Any] = {}
     with concurrent.futures.ProcessPoolExecutor(max_workers=jobs, mp_context=_fork_context(),
                                                 initializer=_pool_worker_init) as ex:
-        futs = {ex.submit(_run_chunk_guarded, [cases[i] for i in ch]): ch for ch in chunks}
         try:
-            for fut in concurrent.futures.as_completed(futs):
-                _place(cases, futs[fut], out, fut.result())
-                if progress:
-                    progress(len(futs[fut]))
+            while queue or running:
+                while queue and sum(isinstance(v, list) for v in running.values()) < 2 * jobs:
+                    ch = queue.pop()
+                    running[ex.submit(_run_chunk_guarded, [cases[i] for i in ch])] = ch
+                done, _ = concurrent.futures.wait(
+                    running, return_when=concurrent.futures.FIRST_COMPLETED)
+                for fut in done:
+                    what = running.pop(fut)
+                    if not isinstance(what, list):      # a follow-up task
+                        extra[what] = fut.result()
+                        continue
+                    _place(cases, what, out, fut.result())
+                    if progress:
+                        progress(len(what))
+                    for key, fn, args in (follow(out) if follow else ()):
+                        running[ex.submit(fn, *args)] = ('follow', key)
         except BaseException:
-            for f in futs:
+            for f in running:
                 f.cancel()
             raise
-    return out, len(chunks), warm
+    return out, len(chunks), warm, {k[1]: v for k, v in extra.items()}
 
 
 def _run_dask(cases: List[Case], scheduler: str, progress: Progress) -> tuple:
@@ -268,7 +271,7 @@ def _run_dask(cases: List[Case], scheduler: str, progress: Progress) -> tuple:
     try:
         workers = max(1, len(client.scheduler_info().get('workers', {})))
         t0 = time.perf_counter()
-        client.run(warm_up, needs_distress_kernels(cases))
+        client.run(warm_up, needs_distress_kernels(cases), False)
         warm = time.perf_counter() - t0
         chunks = plan_chunks(cases, workers)
         futs = client.map(run_chunk_single, [[cases[i] for i in ch] for ch in chunks],
@@ -298,11 +301,14 @@ class StudyRun:
         What was run.
     results : list of CaseResult
         One per case of the plan, in plan order.
+    finished : object
+        What the ``finish`` of :func:`execute` returned for the study (None without).
 
     """
 
     plan: StudyPlan
     results: List[CaseResult]
+    finished: Any = None
 
     @property
     def rows(self) -> List[Dict[str, Any]]:
@@ -316,89 +322,43 @@ class StudyRun:
 
 
 def execute(plans: Sequence[StudyPlan], jobs: int = 1, scheduler: Optional[str] = None,
-            progress: Progress = None) -> tuple:
-    """Run several studies as one batch (one pool); return ``([StudyRun], RunInfo)``."""
-    flat = [c for p in plans for c in p.cases]
-    results, info = run_cases(flat, jobs, scheduler, progress)
-    out, k = [], 0
+            progress: Progress = None,
+            finish: Optional[Callable[[StudyRun], Any]] = None) -> tuple:
+    """
+    Run several studies as one batch (one pool); return ``([StudyRun], RunInfo)``.
+
+    ``finish`` (a module-level function, for the pool) is called with each study once its
+    runs are done, its value kept in :attr:`StudyRun.finished`: on the local pool's workers
+    beside the remaining runs, else in this process after the runs.
+    """
+    bounds, k = [], 0
     for p in plans:
-        got = results[k:k + len(p.cases)]
-        out.append(StudyRun(p, got))
+        bounds.append((k, k + len(p.cases)))
         k += len(p.cases)
+    sent: set = set()
+
+    def follow(out: Sequence[Optional[CaseResult]]) -> List[tuple]:
+        tasks = []
+        for n, (a, b) in enumerate(bounds):
+            if n not in sent and all(r is not None for r in out[a:b]):
+                sent.add(n)
+                tasks.append((n, finish, (StudyRun(plans[n], list(out[a:b])),)))
+        return tasks
+
+    flat = [c for p in plans for c in p.cases]
+    results, info, extra = _checked(flat, jobs, scheduler, progress,
+                                    follow if finish is not None else None)
+    runs = []
+    for n, (p, (a, b)) in enumerate(zip(plans, bounds)):
+        run = StudyRun(p, results[a:b])
+        if finish is not None:
+            run.finished = extra[n] if n in extra else finish(run)
+        runs.append(run)
         entry = info.studies.setdefault(p.spec.name, {'runs': 0, 'distinct': 0, 'cpu_s': 0.0})
         entry['runs'] += len(p.cases)
         entry['distinct'] += len({run_key(c) for c in p.cases})
-        entry['cpu_s'] += sum(r.cpu_s for r in got)
-    return out, info
-
-
-def _fmt(v: Any) -> str:
-    if isinstance(v, bool):
-        return 'true' if v else 'false'
-    if isinstance(v, (float, np.floating)):
-        return repr(float(v))
-    return str(v)
-
-
-def write_csv(path: Union[str, Path], rows: Sequence[Dict[str, Any]]) -> Path:
-    """Write rows (columns in order of first appearance; floats at full precision)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fields: List[str] = []
-    for r in rows:
-        for k in r:
-            if k not in fields:
-                fields.append(k)
-    with open(path, 'w', newline='') as fh:
-        w = csv.writer(fh, lineterminator='\n')
-        w.writerow(fields)
-        for r in rows:
-            w.writerow([_fmt(r.get(k, '')) for k in fields])
-    return path
-
-
-def _parse(text: str) -> Any:
-    if text in ('true', 'false'):
-        return text == 'true'
-    try:
-        return int(text)
-    except ValueError:
-        pass
-    try:
-        return float(text)
-    except ValueError:
-        return text
-
-
-def read_csv(path: Union[str, Path]) -> List[Dict[str, Any]]:
-    """Read a CSV written by :func:`write_csv` back into typed rows."""
-    with open(path, newline='') as fh:
-        return [{k: _parse(v) for k, v in r.items()} for r in csv.DictReader(fh)]
-
-
-def write_history_csv(path: Union[str, Path], run: StudyRun) -> Optional[Path]:
-    """
-    Write the history runs of a study: ``t_s`` and per value the slab 1 and deck midspans.
-
-    Columns ``slab1_mid_m@VALUE``, ``deck_mid_m@VALUE``, ``deck_mid_static_m@VALUE`` (m, up +);
-    histories of different lengths are padded with empty cells.
-    """
-    hist = run.histories
-    if not hist:
-        return None
-    n = max(len(h['t']) for _, h in hist)
-    longest = max(hist, key=lambda ch: len(ch[1]['t']))[1]['t']
-    cols = {'t_s': longest}
-    for c, h in hist:
-        for k in ('slab1_mid', 'deck_mid', 'deck_mid_static'):
-            cols[f'{k}_m@{c.value:g}'] = h[k]
-    path = Path(path)
-    with open(path, 'w', newline='') as fh:
-        w = csv.writer(fh, lineterminator='\n')
-        w.writerow(list(cols))
-        for i in range(n):
-            w.writerow([repr(float(v[i])) if i < len(v) else '' for v in cols.values()])
-    return path
+        entry['cpu_s'] += sum(r.cpu_s for r in run.results)
+    return runs, info
 
 
 def default_jobs() -> int:
