@@ -15,6 +15,9 @@ Also measured:
 * structure reuse: the soil-modulus cases run serially in this process with the structural
   cache kept (cases grouped by structure, as the runner does) and with it cleared before
   every case (assembly, modes and factorisations redone per run);
+* ``--all``: ``study all --jobs 2`` (every study, the roughness Monte Carlo included) against
+  the target of 30 s end to end, with the command's phases and the runs and CPU seconds of
+  each study (``phases_s`` and ``studies`` of ``run_info.json``);
 * ``--phases [STUDY]``: where the time goes, from cProfile: the parent process of
   ``study all --jobs 2`` (planning, kernel warm-up, runs, CSVs, figures, report) and STUDY run
   serially (time-stepping kernels, quasi-static reference, structure builds, the rest);
@@ -71,6 +74,36 @@ def _print(label: str, info: dict) -> None:
           f'run phase {info["wall_s"]:6.1f} s, {info["runs"]} runs, '
           f'{info["runs_per_s"]:5.1f} runs/s ({info["mode"]}, {info["workers"]} worker(s), '
           f'{info["chunks"]} chunks, warm-up {info["warm_up_s"]:.2f} s)   [load {_load()}]')
+
+
+#: Target of ``study all --jobs 2`` end to end on this 2-core machine (s).
+ALL_TARGET_S = 30.0
+
+
+def print_profile(info: dict) -> None:
+    """Print the phases of the command and the runs and CPU per study from run_info.json."""
+    phases = info.get('phases_s', {})
+    print('  phases (wall s): ' + ', '.join(f'{k} {v:.1f}' for k, v in phases.items())
+          + f' (warm-up {info["warm_up_s"]:.1f} of the runs)')
+    studies = info.get('studies', {})
+    total = sum(v['cpu_s'] for v in studies.values()) or 1.0
+    print(f'  {"study":16s} {"runs":>5s} {"distinct":>8s} {"CPU s":>7s} {"share":>6s}')
+    for name, v in studies.items():
+        print(f'  {name:16s} {v["runs"]:5d} {v["distinct"]:8d} {v["cpu_s"]:7.1f} '
+              f'{100 * v["cpu_s"] / total:5.1f} %')
+    print(f'  {"all":16s} {sum(v["runs"] for v in studies.values()):5d} {"":8s} '
+          f'{total:7.1f}   (CPU of the workers on the runs)')
+
+
+def bench_all(tmp: Path, env: dict, repeat: int) -> None:
+    """``study all --jobs 2`` (every study, figures, report) ``repeat`` times, warm cache."""
+    for k in range(repeat):
+        info = run_command(['study', 'all', '--jobs', '2'], tmp / 'all', env)
+        _print(f'study all --jobs 2 (#{k + 1})', info)
+        print_profile(info)
+        print(f'  target < {ALL_TARGET_S:.0f} s end to end: '
+              f'{"met" if info["end_to_end_s"] < ALL_TARGET_S else "NOT met"} '
+              f'({info["end_to_end_s"]:.1f} s wall, {info["cpu_s"]:.1f} s CPU)')
 
 
 def bench_jobs(tmp: Path, env: dict, repeat: int) -> None:
@@ -221,6 +254,8 @@ def main() -> int:
     parser.add_argument('--phases', metavar='STUDY', nargs='?', const='speed',
                         help='only the cProfile phase tables: study all --jobs 2 and STUDY '
                              'serially (default speed)')
+    parser.add_argument('--all', action='store_true',
+                        help='only study all --jobs 2 (every study) with its profile per study')
     parser.add_argument('--repeat', type=int, default=2,
                         help='alternated runs of --jobs 1 and 2 (best of each; default 2)')
     args = parser.parse_args()
@@ -232,6 +267,9 @@ def main() -> int:
         tmp = Path(d)
         if args.phases:
             bench_phases(tmp, env, args.phases)
+            return 0
+        if args.all:
+            bench_all(tmp, env, max(1, args.repeat))
             return 0
         bench_jobs(tmp, env, max(1, args.repeat))
         if not args.no_cold:

@@ -107,9 +107,12 @@ def _series(rows: Sequence[Dict[str, Any]], model: str, state: str, key: str
 
 
 def plot(rows: Sequence[Dict[str, Any]], path: Path) -> Path:
-    """Draw 1+IM and the contact-force extremes against the speed (one column per state)."""
-    import matplotlib
-    matplotlib.use('Agg')
+    """
+    Draw 1+IM and the contact-force extremes against the speed (one column per state).
+
+    A :class:`~matplotlib.figure.Figure` of its own, written by ``savefig`` with the Agg
+    renderer the ``.png`` suffix selects: no pyplot, no process-wide backend switch.
+    """
     from matplotlib.figure import Figure
     state_names = list(dict.fromkeys(r['state'] for r in rows))
     fig = Figure(figsize=(5.0 * len(state_names), 7.5))
