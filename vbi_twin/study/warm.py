@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import logging
 import multiprocessing
+import os
 from pathlib import Path
 import time
 from typing import Callable, Dict, Sequence, Tuple
@@ -67,12 +68,21 @@ def _parts(distress: bool) -> Tuple[Parts, Parts]:
 
 
 def cache_is_cold() -> bool:
-    """Whether numba's on-disk cache of these kernels holds nothing yet (they would compile)."""
+    """
+    Whether numba's on-disk cache lacks the kernels of this source tree (they would compile).
+
+    Tells by the index file of the batched loop (numba keeps one per function and source
+    file), else by any index file in the cache directory of these kernels' sources.
+    """
     from vbi_twin.core import jit
     if not jit.ENABLED:
         return False
-    root = Path(jit.cache_dir())
-    return not root.is_dir() or next(root.rglob('*.nbi'), None) is None
+    from vbi_twin.core.kernels import batched
+    try:
+        return not os.path.exists(batched._run._cache._cache_file._index_path)
+    except AttributeError:      # another numba: any index of these kernels' sources
+        root = Path(jit.cache_dir())
+        return not root.is_dir() or next(root.rglob('*.nbi'), None) is None
 
 
 def _run(parts: Sequence[Callable[[], None]]) -> None:
