@@ -1,4 +1,4 @@
-"""The studies' kernel warm-up: on a cold cache a forked helper compiles beside this process."""
+"""The studies' kernel warm-up: every loop a run may take, before the pool forks."""
 
 import os
 
@@ -12,36 +12,16 @@ def _recorder(log, name):
     return part
 
 
-def _calls(log):
-    return [line.split() for line in log.read_text().splitlines()]
-
-
-def test_cold_cache_splits_the_warm_up_with_a_forked_helper(tmp_path, monkeypatch):
+def test_warm_up_runs_every_part_in_this_process(tmp_path, monkeypatch):
     log = tmp_path / 'log'
     monkeypatch.setattr(warm, '_parts', lambda distress: (
-        (_recorder(log, 'mine'),), (_recorder(log, 'other'),)))
-    monkeypatch.setattr(warm, 'cache_is_cold', lambda: True)
-    assert warm.warm_up(True) >= 0.0
-    calls = _calls(log)
+        _recorder(log, 'loops'), _recorder(log, 'distress' if distress else 'batched')))
+    assert warm.warm_up(False) >= 0.0 and warm.warm_up(True) >= 0.0
     me = str(os.getpid())
-    assert ['mine', me] in calls and ['other', me] in calls      # the parent has them all
-    helpers = [pid for name, pid in calls if name == 'other' and pid != me]
-    assert len(helpers) == 1 and len(calls) == 3                 # one helper, beside it
-
-
-def test_warm_cache_or_no_helper_warms_up_here_only(tmp_path, monkeypatch):
-    log = tmp_path / 'log'
-    monkeypatch.setattr(warm, '_parts', lambda distress: (
-        (_recorder(log, 'mine'),), (_recorder(log, 'other'),)))
-    monkeypatch.setattr(warm, 'cache_is_cold', lambda: False)
-    warm.warm_up(False)
-    monkeypatch.setattr(warm, 'cache_is_cold', lambda: True)
-    warm.warm_up(False, helper=False)
-    me = str(os.getpid())
-    assert _calls(log) == [['mine', me], ['other', me]] * 2
+    assert [line.split() for line in log.read_text().splitlines()] == [
+        ['loops', me], ['batched', me], ['loops', me], ['distress', me]]
 
 
 def test_the_parts_cover_the_batched_loop_and_the_distress_kernels_on_demand():
-    mine, others = warm._parts(False)
-    assert warm._one_by_one in mine and others == (warm._batched,)
-    assert warm._distress in warm._parts(True)[1]
+    assert warm._parts(False) == (warm._one_by_one, warm._batched)
+    assert warm._parts(True) == (warm._one_by_one, warm._batched, warm._distress)

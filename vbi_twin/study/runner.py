@@ -271,7 +271,7 @@ def _run_dask(cases: List[Case], scheduler: str, progress: Progress) -> tuple:
     try:
         workers = max(1, len(client.scheduler_info().get('workers', {})))
         t0 = time.perf_counter()
-        client.run(warm_up, needs_distress_kernels(cases), False)
+        client.run(warm_up, needs_distress_kernels(cases))
         warm = time.perf_counter() - t0
         chunks = plan_chunks(cases, workers)
         futs = client.map(run_chunk_single, [[cases[i] for i in ch] for ch in chunks],
