@@ -8,10 +8,10 @@ paper's three independent sprung masses (``sprung_mass``), one rigid body over t
 published HL93 pitch inertia is used: ``docs/vehicles.md``), at every speed of ``--speeds``
 (default 40-120 km/h in steps of 10), on the intact approaches and with embankment 1 settled
 by :data:`SETTLEMENT` (``soil1.settlement``) with the wheels on the HL93 tyres
-(:func:`states`).  The runs are the study engine's
-(:func:`vbi_twin.study.runner.execute`: the runs of each approach state in batches, sprung
-masses and rigid bodies together).  Written into ``--out``: ``vehicle-model.csv`` (one row per run, the study
-rows of :func:`vbi_twin.core.parametric.run_case` plus ``model`` and ``state``),
+(:func:`states`).  The runs are the study engine's (:func:`vbi_twin.study.runner.execute`:
+the runs of each approach state in batches, sprung masses and rigid bodies together).
+Written into ``--out``: ``vehicle-model.csv`` (one row per run, the study rows of
+:func:`vbi_twin.core.parametric.run_case` plus ``model`` and ``state``),
 ``vehicle-model.png`` (1+IM and the contact-force extremes against the speed) and
 ``REPORT.md`` with the section on the differences.
 """
