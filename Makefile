@@ -21,7 +21,7 @@ export AMENT_PREFIX_PATH := $(VENV_ABS)$(if $(AMENT_PREFIX_PATH),:$(AMENT_PREFIX
 export NUMBA_CACHE_DIR := $(VENV_ABS)/numba_cache
 export PIP_DISABLE_PIP_VERSION_CHECK := 1
 
-.PHONY: all venv js sysdeps run test test-fast bench lint clean
+.PHONY: all venv kernels js sysdeps run test test-fast bench lint clean
 
 all: test
 
@@ -45,8 +45,20 @@ $(STAMP): setup.py package.xml
 	$(VPY) -c "import rclpy, numpy, scipy, yaml, numba, vbi_twin; print('venv ready')"
 	touch $@
 
+# numba compiles the engine's kernels into NUMBA_CACHE_DIR once, after an install or a change
+# of the sources (a minute or two of one core): every coupling's loop, the steppers of the
+# nodes, the batched loop, wheels on tyres and tensionless slabs. Later processes load them in
+# about a second, so that no run, node or test compiles them again.
+KERNELS_STAMP := $(VENV)/.kernels
+kernels: $(KERNELS_STAMP)
+
+$(KERNELS_STAMP): $(STAMP) $(shell find vbi_twin -name '*.py')
+	$(VPY) -c "from vbi_twin.study.warm import warm_up; \
+		print(f'kernels ready in {warm_up(distress=True):.1f} s')"
+	touch $@
+
 # The main job: the case study as live ROS 2 nodes (bridge, truck, monitor) in lockstep.
-run: venv
+run: venv kernels
 	$(VENV)/bin/vbi-twin launch --config $(CONFIG)
 
 # The unit tier runs in UNIT_JOBS processes (pytest-xdist; `auto`: one per core, 0: in pytest's
@@ -61,7 +73,7 @@ UNIT := -m unit -n $(UNIT_JOBS) --dist loadfile
 # run even if the first fails. pytest exits 5
 # when a tier selects no test: not a failure of that tier, but a run in which neither tier ran
 # a test fails.
-test: venv js sysdeps
+test: venv kernels js sysdeps
 	@unit=0; integration=0; \
 	$(VPY) -m pytest -q $(UNIT) tests || unit=$$?; \
 	$(VPY) -m pytest -q -m integration tests || integration=$$?; \
@@ -73,7 +85,7 @@ test: venv js sysdeps
 	esac
 
 # The unit tier alone: no ROS processes, no child processes, no Dask, OpenSees or viewer.
-test-fast: venv js
+test-fast: venv kernels js
 	$(VPY) -m pytest -q $(UNIT) tests
 
 # Debian packages some tests need: libblas3 (OpenSeesPy imports it; the benchmark's reference
@@ -102,7 +114,7 @@ $(JS_STAMP): tests/js/package.json
 		echo 'npm not found: the Node.js MCAP cross-check will be skipped'; \
 	fi
 
-bench: venv sysdeps
+bench: venv kernels sysdeps
 	$(VPY) benchmarks/run_all.py
 
 # Both checkers run, so one report shows every finding; the target fails if either found one.
