@@ -9,7 +9,8 @@ the next block's kinematics on ``/vbi/axles/block``, and runs ahead over the blo
 none of its vehicles is near the corridor.  ``/vbi/axles`` and ``/vbi/axles/next`` carry the
 same rows step by step, published only while something reads them (a viewer, a recorder with
 ``per_step``).  The body states of each vehicle go to ``/vbi/trucks/<name>/state`` every
-``state_period``.
+``state_period`` (:mod:`vbi_twin.protocol.truck_states`: per axle, then bounce and pitch of
+each body of a rigid-body vehicle; a traffic stream's vehicles under their slot's name).
 
 The node's sign of life for the bridge is ``/vbi/trucks/status`` (2 Hz wall, and while a
 lagging reader holds it back); it learns the end of the run and its drops from
@@ -33,7 +34,6 @@ import rclpy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 
-from vbi_twin.core import vehicle_models
 from vbi_twin.core.errors import ConfigError
 from vbi_twin.core.model import build_model
 from vbi_twin.core.stepper import FleetStepper
@@ -45,6 +45,7 @@ from vbi_twin.nodes.run_end import BRIDGE
 from vbi_twin.nodes.runtime import duration, run, TwinNode
 from vbi_twin.protocol.truck_io import Outbox
 from vbi_twin.protocol.truck_side import TruckSide
+from vbi_twin.protocol.truck_states import StateReadout
 
 #: Wall s the node waits at the end for its readers to acknowledge its last samples.
 ACK_TIMEOUT = 30.0
@@ -80,20 +81,14 @@ class TruckNode(TwinNode):
         every = (max(1, int(round(s['state_period'] / dt))) if s['state_period'] >= 0 else 0)
         self.side = TruckSide(model, subset, K, pace_rate=s['pace_rate'],
                               slots=self.traffic.fleet if self.traffic else None,
-                              state_every=0 if self.traffic else every)
+                              state_every=every)
         side = self.side
         ids = m.axle_ids(fleet)
         self.ids = [ids[j] for j in side.axle_idx]
         self.lay = m.JointStateLayout(self.ids)
-        own = fleet.vehicle[side.axle_idx]
-        self.rows = {v: np.flatnonzero(own == fleet.names.index(v)) for v in side.vehicles}
-        # rigid-body vehicles: bounce and pitch of each body follow the axles' body states
-        self._bodies = {v: vehicle_models.body_readout(self.cfg.vehicles[fleet.names.index(v)],
-                                                       sv.tyres) for v in self.rows}
-        self._state_layout = {v: m.JointStateLayout(
-            [self.ids[r] for r in rows]
-            + [f'{v}/{n}' for n in (self._bodies[v] or ((), None))[0]])
-            for v, rows in self.rows.items()}
+        # the state messages: axles, then bounce and pitch of each body of a rigid vehicle
+        self.readout = StateReadout(self.ids, sv.tyres)
+        self._state_layouts: dict = {}
         self._t_status = 0.0
         self.base_cfg, self._status_values = self.cfg, {}
 
@@ -106,7 +101,7 @@ class TruckNode(TwinNode):
             self.pub_vehicles = self.create_publisher(String, m.TRAFFIC_VEHICLES, m.STEP_QOS)
         self.pub_state = {v: self.create_publisher(JointState, m.truck_state_topic(v),
                                                    m.SLOW_QOS)
-                          for v in ([] if self.traffic else side.vehicles)}
+                          for v in side.vehicles}
         self.pub_status = self.create_publisher(DiagnosticStatus, m.TRUCK_STATUS,
                                                 m.LIVENESS_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, m.DIAGNOSTICS, m.DIAG_QOS)
@@ -183,8 +178,7 @@ class TruckNode(TwinNode):
             return
         self.cfg, self.dt = cfg, model.dt
         self.side = self.side.restarted(model)
-        self._bodies = {v: vehicle_models.body_readout(cfg.vehicles[model.fleet.names.index(v)],
-                                                       cfg.solver.tyres) for v in self.rows}
+        self.readout = StateReadout(self.ids, cfg.solver.tyres)
         self._publish_status()
 
     def _dispatch(self, out: Outbox) -> None:
@@ -217,12 +211,14 @@ class TruckNode(TwinNode):
             m.publish(self.pub_loads, self.lay.encode(ld.k, self.dt, ld.x, ld.xdot, ld.loads),
                       log)
         for body in out.bodies:
-            for v, rows in self.rows.items():
-                z = body.z[rows, :3]            # displacement, rate, acceleration per axle
-                if self._bodies[v] is not None:
-                    z = np.vstack([z, self._bodies[v][1] @ z])
-                self.pub_state[v].publish(self._state_layout[v].encode(
-                    body.k, self.dt, z[:, 0], z[:, 1], z[:, 2]))
+            for st in self.readout.states(body):
+                lay = self._state_layouts.get(st.names)
+                if lay is None:
+                    if len(self._state_layouts) > 256:
+                        self._state_layouts.clear()
+                    lay = self._state_layouts[st.names] = m.JointStateLayout(st.names)
+                self.pub_state[st.vehicle].publish(lay.encode(st.k, self.dt, st.z[:, 0],
+                                                              st.z[:, 1], st.z[:, 2]))
         if out.status:
             self._publish_status()
         if out.done and self.settings['exit_when_done']:

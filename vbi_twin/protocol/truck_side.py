@@ -33,7 +33,7 @@ from vbi_twin.core.engagement import corridor_extent, engaged_vehicles
 from vbi_twin.core.errors import ConfigError
 from vbi_twin.protocol import run_reset as rr
 from vbi_twin.protocol.truck_io import AxleBlockOut, LoadsOut, Outbox, OutboxDraft, TruckStatus
-from vbi_twin.protocol.truck_vehicles import BodyState, ConfiguredVehicles, SlotVehicles
+from vbi_twin.protocol.truck_vehicles import ConfiguredVehicles, SlotVehicles
 from vbi_twin.topics import (LOADS_EVERY, MALFORMED, NON_FINITE, OUT_OF_ORDER, REJECT_REASONS,
                              SURFACE_BLOCK)
 
@@ -93,7 +93,7 @@ class TruckSide:
         self.extent = corridor_extent(model.structure)
         self.patch = float(model.profile.prof[4])
         self.pace_rate = float(pace_rate)
-        self.state_every = int(state_every) if slots is None else 0
+        self.state_every = int(state_every)
         self.k = -1
         self.registered = self.dropped = self.done = False
         self.t_registered = 0.0
@@ -119,7 +119,7 @@ class TruckSide:
         x, xd, loads = self.side.kinematics(0)
         f = self.side.static_loads if loads is None else loads
         if self.state_every:
-            out.bodies.append(BodyState(0, self.side.stepper.z.copy()))
+            out.bodies.append(self.side.body_state(0))
         self._send(0, x[None], xd[None], np.array(f, dtype=float)[None], out, boundary=False)
         out.notes.append(('info', 'registered with the bridge'))
         out.status = True

@@ -15,16 +15,28 @@ from typing import Any, List, Optional, Sequence, Tuple
 
 import numpy as np
 
+from vbi_twin.core.slots import slot_name
 from vbi_twin.core.stepper import BridgeStepper, FleetStepper
 from vbi_twin.core.vehicles import Fleet
 
 
+#: A vehicle of a body state: its name, its rows of ``z``, its axles (indices into the node's
+#: axles) and its configuration.
+Owner = Tuple[str, np.ndarray, np.ndarray, Any]
+
+
 @dataclass(frozen=True)
 class BodyState:
-    """Body states ``z`` (n_axles, 3: m up +, m/s, m/s^2) of our axles at step ``k``."""
+    """
+    Body states ``z`` (rows, >= 3: m up +, m/s, m/s^2) of our vehicles' axles at step ``k``.
+
+    ``vehicles``: the vehicle of each group of rows (:data:`Owner`), read into the state
+    messages by :class:`~vbi_twin.protocol.truck_states.StateReadout`.
+    """
 
     k: int
     z: np.ndarray
+    vehicles: Tuple[Owner, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -41,6 +53,11 @@ class Admission:
     direction: int
     #: The vehicle's model (``sprung_mass``, ``rigid_truck``, ``tractor_semitrailer``, ...).
     model: str = 'sprung_mass'
+
+
+def segment_ends(cuts: Sequence[int], rows: int) -> List[int]:
+    """Return the ends of the segments of a block of ``rows`` steps cut after ``cuts``."""
+    return list(cuts) + ([rows] if not cuts or cuts[-1] < rows else [])
 
 
 class WheelWatch:
@@ -104,6 +121,13 @@ class ConfiguredVehicles:
         self.n_vehicles = len(chosen)
         self.static_loads = self.sub.static_loads
         self.wheels = WheelWatch(bool(self.sub.tyred.any()))
+        self._owners = tuple(
+            (fleet.names[v], rows, rows, model.config.vehicles[v])
+            for v in sorted(chosen) for rows in [np.flatnonzero(self.sub.vehicle == v)])
+
+    def body_state(self, k: int) -> BodyState:
+        """Return the body states of the vehicles now (after step ``k``)."""
+        return BodyState(k, self.stepper.z.copy(), self._owners)
 
     def boundary(self, e: int) -> Tuple[List[Admission], np.ndarray]:
         """Nothing changes at a block boundary: no admission, no axle."""
@@ -135,10 +159,10 @@ class ConfiguredVehicles:
             surf[:, :, :3] = bridge
         # in one kernel call per segment that ends at a step of a body-state message
         parts, bodies, j0 = [], [], 0
-        for j1 in list(cuts) + ([rows] if not cuts or cuts[-1] < rows else []):
+        for j1 in segment_ends(cuts, rows):
             parts.append(self.stepper.step_block(surf[j0:j1]))
             if j1 in cuts:
-                bodies.append(BodyState(k0 + j1 - 1, self.stepper.z.copy()))
+                bodies.append(self.body_state(k0 + j1 - 1))
             j0 = j1
         f = np.concatenate(parts)
         self.wheels.watch(f, self.sub.tyred)
@@ -172,9 +196,28 @@ class SlotVehicles:
         """Slot axle positions (m), velocities (m/s) and static loads (N) at step ``k``."""
         return self.slots.kinematics(k)
 
+    def body_state(self, k: int) -> BodyState:
+        """Return the body states of the present vehicles (after step ``k``), named by slot."""
+        dyn, table = self.slots.fleet, self.slots.table
+        owners = []
+        for i, v in enumerate(dyn.vehicles):
+            zrows = np.flatnonzero(dyn.fleet.vehicle == i)
+            slot = table.by_name[v.name]
+            owners.append((slot_name(slot), zrows,
+                           table.axle_index(slot, len(zrows)), v))
+        return BodyState(k, dyn.stepper.z.copy(), tuple(owners))
+
     def step_block(self, k0: int, rows: int, bridge: Optional[np.ndarray],
                    engaged: np.ndarray, cuts: Sequence[int]) -> tuple:
-        """As :meth:`ConfiguredVehicles.step_block` (no body states: slots have none)."""
-        x, xd, f = self.slots.step_block(k0, rows, bridge, engaged)
+        """As :meth:`ConfiguredVehicles.step_block`: the body states named by slot."""
+        parts, bodies, j0 = [], [], 0
+        for j1 in segment_ends(cuts, rows):
+            parts.append(self.slots.step_block(k0 + j0, j1 - j0,
+                                               None if bridge is None else bridge[j0:j1],
+                                               engaged))
+            if j1 in cuts:
+                bodies.append(self.body_state(k0 + j1 - 1))
+            j0 = j1
+        x, xd, f = (np.concatenate([p[i] for p in parts]) for i in range(3))
         self.wheels.watch(f, self.slots.tyred())
-        return x, xd, f, []
+        return x, xd, f, bodies
