@@ -17,7 +17,7 @@ import pytest
 from vbi_twin.core.config import VbiConfig
 from vbi_twin.core.config_vehicles import VehicleConfig
 from vbi_twin.core.errors import ConfigError
-from vbi_twin.nodes import estimator_track as et
+from vbi_twin.protocol import estimator_track as et
 
 
 def test_the_band_is_around_the_first_estimates_and_alarms_only_outside():

@@ -181,3 +181,11 @@ def test_launch_refuses_a_bad_number_of_runs(argv):
     code, out, err = run_cli('launch', *argv)
     assert code == 2 and '--runs' in err and 'with --serve' in err, err
     assert 'started' not in err
+
+
+def test_the_nodes_exchange_blocks_of_k_steps_and_refuse_the_iterated_scheme():
+    from types import SimpleNamespace as NS
+    assert rr.exchange_steps(NS(coupling='block', block_steps=20)) == 20
+    assert rr.exchange_steps(NS(coupling='staggered', block_steps=20)) == 1
+    with pytest.raises(ConfigError, match='solver.coupling'):
+        rr.exchange_steps(NS(coupling='iterated', block_steps=20))

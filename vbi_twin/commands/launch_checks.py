@@ -154,7 +154,7 @@ def check_measurements(cfg: object, args: argparse.Namespace) -> None:
     if not len(cfg.sensors):
         raise ConfigError('sensors', None, 'a sensors section in the configuration (the '
                           'estimator fits its sensors to the measurements)')
-    from vbi_twin.nodes.estimator_track import check_params
+    from vbi_twin.protocol.estimator_track import check_params
     check_params(cfg, args.estimate_params, '--estimate-params')
     if meas:
         from vbi_twin.io.measurements import read_measurements

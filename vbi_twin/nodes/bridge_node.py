@@ -26,7 +26,6 @@ import numpy as np
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from vbi_twin.core.errors import ConfigError
 from vbi_twin.core.model import build_model
 from vbi_twin.nodes import exchange_block as eb
 from vbi_twin.nodes import messages as m
@@ -35,6 +34,7 @@ from vbi_twin.nodes.bridge_markers import MARKER_SETTINGS
 from vbi_twin.nodes.bridge_services import BridgeServices
 from vbi_twin.nodes.runtime import duration, run, TwinNode
 from vbi_twin.protocol import bridge_side as bs
+from vbi_twin.protocol import run_reset as rr
 from vbi_twin.protocol.blocks import SLOT_NAME
 
 
@@ -47,10 +47,7 @@ class BridgeNode(TwinNode):
         super().__init__('vbi_bridge')
         s = self.settings
         self.realtime = s['mode'] == 'realtime'
-        coupling = self.cfg.solver.coupling
-        if coupling == 'iterated':
-            raise ConfigError('solver.coupling', coupling, "'staggered' or 'block' for the nodes "
-                              '(run the iterated scheme in-process)')
+        rr.exchange_steps(self.cfg.solver)      # the nodes run staggered or block only
         self.model = model = build_model(self.cfg)
         self.warm_up(model)
         self.limits = bs.Limits(s['truck_timeout'], s['truck_wait_limit'], s['start_timeout'],
@@ -81,8 +78,7 @@ class BridgeNode(TwinNode):
     def start_run(self, model: Any, run: int, now: float) -> None:
         """Start run ``run`` of ``model`` at step 0, the structure at rest (vbi/reset)."""
         self.model = model
-        self.K = model.config.solver.block_steps if model.config.solver.coupling == 'block' \
-            else 1
+        self.K = rr.exchange_steps(model.config.solver)
         self.dt, self.n_steps = model.dt, model.n_steps
         self.proto = bs.BridgeProtocol.for_model(model, self.K, self.limits, now)
         self.proto.run = run

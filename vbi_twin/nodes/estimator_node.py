@@ -28,7 +28,7 @@ the estimator's JSON, the whole history) and
 ``<param>/lo``, ``<param>/hi``); both transient local.  The first ``reference_updates``
 estimates set each parameter's reference; a later one outside ``reference x (1 -/+ band)`` is an
 alarm: WARN on ``/diagnostics`` and on the status (ROS-free logic:
-:mod:`vbi_twin.nodes.estimator_track`).
+:mod:`vbi_twin.protocol.estimator_track`).
 
 The node ends once the bridge has reported the end of the run, the monitor has left the graph
 (its last crossing is in) and every queued update is done, or ``end_timeout`` wall s after the
@@ -54,11 +54,12 @@ from std_msgs.msg import String
 from vbi_twin import topics as tp
 from vbi_twin.qos import RESULTS_QOS
 from vbi_twin.core.errors import ConfigError
-from vbi_twin.nodes import estimator_track as et
 from vbi_twin.nodes import messages as m
 from vbi_twin.nodes import node_settings
 from vbi_twin.nodes.estimator_queue import UpdateQueue
 from vbi_twin.nodes.runtime import run, TwinNode
+from vbi_twin.protocol import estimator_track as et
+from vbi_twin.protocol.result_file import finite
 
 #: Wall s between looks at the worker and at the end of the run.
 POLL_PERIOD = 0.1
@@ -191,7 +192,7 @@ class EstimatorNode(TwinNode):
         up = self.track.add(job.crossing, job.t_s, res['values'], res['std'], res['wall_s'])
         self.updates.latest = dict(up.values)
         doc = self.track.document(up, res.get('estimate'))
-        self.pub_estimate.publish(String(data=json.dumps(et.finite(doc))))
+        self.pub_estimate.publish(String(data=json.dumps(finite(doc))))
         values, message, texts = self.track.report(up)
         warn = bool(up.out_of_band)
         level = DiagnosticStatus.WARN if warn else DiagnosticStatus.OK

@@ -3,8 +3,8 @@ The estimator node's crossings: the queue of updates, the update running, its wo
 
 ROS-free: the node hands each message of ``/vbi/crossings`` to :meth:`UpdateQueue.offer` and
 polls :meth:`UpdateQueue.finished`; the queue builds each crossing's job
-(:func:`~vbi_twin.nodes.estimator_track.crossing_config`, the measurements of its window) and
-runs it in one worker process (:func:`~vbi_twin.nodes.estimator_track.run_update`), one
+(:func:`~vbi_twin.protocol.estimator_track.crossing_config`, the measurements of its window) and
+runs it in one worker process (:func:`~vbi_twin.protocol.estimator_track.run_update`), one
 crossing after another, each started from the last estimate.
 """
 
@@ -16,7 +16,7 @@ from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, Tuple
 
 from vbi_twin.core.config import VbiConfig
 from vbi_twin.core.errors import ConfigError
-from vbi_twin.nodes import estimator_track as et
+from vbi_twin.protocol import estimator_track as et
 
 
 class UpdateQueue:

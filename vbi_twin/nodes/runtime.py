@@ -17,13 +17,10 @@ Exit codes: 0 done or stopped on request, 1 a failure at run time, 2 a bad param
 from __future__ import annotations
 
 import gc
-import json
 import logging
-import os
 from pathlib import Path
 import signal
 import sys
-import tempfile
 import time
 from typing import Any, Callable, Dict, List, Optional, Sequence
 
@@ -37,6 +34,7 @@ from vbi_twin.core.config import VbiConfig
 from vbi_twin.core.errors import ConfigError, VbiError
 from vbi_twin.nodes.params import (choice, declare_config, declare_overrides, declare_settings,
                                    Setting, text, unknown_parameters)
+from vbi_twin.protocol.result_file import write_json
 from vbi_twin.topics import nodes_in_namespace, relative, resolve, status_name
 
 _LOG = logging.getLogger(__name__)
@@ -177,28 +175,6 @@ class TwinNode(Node):
         if not path:
             return
         write_json(path, {**result, 'cpu_s': time.process_time() - self._cpu_ready})
-
-
-def write_json(path: str, obj: Any) -> None:
-    """Write ``obj`` as JSON (NaN/inf as null) atomically: temporary file, then rename."""
-    target = Path(path)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=target.name, dir=str(target.parent))
-    with os.fdopen(fd, 'w') as fh:
-        json.dump(_finite(obj), fh, indent=2)
-    os.replace(tmp, target)
-
-
-def _finite(obj: Any) -> Any:
-    if isinstance(obj, float):
-        return obj if obj == obj and abs(obj) != float('inf') else None
-    if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_finite(v) for v in obj]
-    if hasattr(obj, 'item'):
-        return _finite(obj.item())
-    return obj
 
 
 def duration(seconds: float) -> Duration:

@@ -43,6 +43,7 @@ from vbi_twin.nodes import node_settings
 from vbi_twin.nodes.messages import RCLError
 from vbi_twin.nodes.run_end import BRIDGE
 from vbi_twin.nodes.runtime import duration, run, TwinNode
+from vbi_twin.protocol import run_reset as rr
 from vbi_twin.protocol.truck_io import Outbox
 from vbi_twin.protocol.truck_side import TruckSide
 from vbi_twin.protocol.truck_states import StateReadout
@@ -60,10 +61,7 @@ class TruckNode(TwinNode):
         super().__init__('vbi_truck')
         s = self.settings
         sv = self.cfg.solver
-        if sv.coupling == 'iterated':
-            raise ConfigError('solver.coupling', sv.coupling, "'staggered' or 'block' for the "
-                              'nodes (run the iterated scheme in-process)')
-        K = sv.block_steps if sv.coupling == 'block' else 1
+        K = rr.exchange_steps(sv)
         model = build_model(self.cfg)
         self.warm_up(model)
         # and the block kernel of the sprung masses, on scratch state (a fresh install would
@@ -164,7 +162,6 @@ class TruckNode(TwinNode):
 
     def _restart(self) -> None:
         """Start the bridge's new run: the vehicles at their start, the run's configuration."""
-        from vbi_twin.protocol import run_reset as rr
         log, values = self.get_logger(), self._status_values
         if self.traffic is not None:
             log.warning('a traffic stream does not restart: this node leaves the new run')

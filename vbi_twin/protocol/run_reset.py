@@ -44,6 +44,22 @@ RUN, HOLD, CONFIG, DIGEST = 'run', 'hold', 'config', 'config_digest'
 SAME, NEW, STALE = 'same', 'new', 'stale'
 
 
+def exchange_steps(solver: Any) -> int:
+    """
+    Return K, the steps per exchange of the nodes: ``block_steps`` (``block``), 1 (``staggered``).
+
+    Raises
+    ------
+    ConfigError
+        For the ``iterated`` coupling (run in-process only).
+
+    """
+    if solver.coupling == 'iterated':
+        raise ConfigError('solver.coupling', 'iterated', "'staggered' or 'block' for the nodes "
+                          '(run the iterated scheme in-process)')
+    return int(solver.block_steps) if solver.coupling == 'block' else 1
+
+
 def run_of(values: Mapping[str, str]) -> Optional[int]:
     """Return the run id of a bridge status (1 when absent, None when not a positive integer)."""
     text = values.get(RUN, '1')
@@ -159,8 +175,7 @@ def check_compatible(current: Any, new: Any) -> None:
         Naming what differs.
 
     """
-    if new.config.solver.coupling == 'iterated':
-        raise ConfigError('solver.coupling', 'iterated', "'staggered' or 'block' for the nodes")
+    exchange_steps(new.config.solver)
     old_v = [(n, int((current.fleet.vehicle == v).sum()))
              for v, n in enumerate(current.fleet.names)]
     new_v = [(n, int((new.fleet.vehicle == v).sum())) for v, n in enumerate(new.fleet.names)]

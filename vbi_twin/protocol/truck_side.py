@@ -203,8 +203,8 @@ class TruckSide:
     def restarted(self, model: Any) -> 'TruckSide':
         """Return the machine of the new run: the vehicles at their start, of ``model``."""
         vehicles, _, slots, pace, every = self._args
-        K = model.config.solver.block_steps if model.config.solver.coupling == 'block' else 1
-        new = TruckSide(model, vehicles, K, slots=slots, pace_rate=pace, state_every=every)
+        new = TruckSide(model, vehicles, rr.exchange_steps(model.config.solver), slots=slots,
+                        pace_rate=pace, state_every=every)
         new.runs, new.rejected, new.stale = self.runs, self.rejected, self.stale
         return new
 

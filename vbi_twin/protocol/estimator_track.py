@@ -364,14 +364,3 @@ def alarm_text(param: str, value: float, reference: float, band: float) -> str:
         text += f': the foundation under approach slab {side} has softened (settlement or ' \
                 'washout?)'
     return text
-
-
-def finite(obj: Any) -> Any:
-    """Return ``obj`` with NaN and inf as None (JSON)."""
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {k: finite(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [finite(v) for v in obj]
-    return obj
