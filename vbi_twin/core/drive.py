@@ -22,19 +22,19 @@ the compiled loop; the iterated scheme runs the compiled loop one step at a time
 from __future__ import annotations
 
 from dataclasses import dataclass
-import math
 from typing import Any, Optional, Sequence, Tuple
 
 import numpy as np
 
 from vbi_twin.core import kernels, tensionless
 from vbi_twin.core.config import SolverConfig
+from vbi_twin.core.drive_kept import kept_blocks, kept_iterated
 from vbi_twin.core.drive_state import (  # noqa: F401 - initial_state: a drive's start
     initial_state, SnapshotKeeper, Snapshots, State)
 from vbi_twin.core.kernels.coupled_loops import _record
 from vbi_twin.core.model import Model, StructuralModel
 from vbi_twin.core.profiles import ProfileArrays
-from vbi_twin.core.vehicles import Fleet, tyred_axles, wheel_row
+from vbi_twin.core.vehicles import Fleet
 
 
 @dataclass(frozen=True)
@@ -216,64 +216,27 @@ def _block_steps(common: tuple, block: int, f_hold: np.ndarray, k0: int, m: int,
                  outs: tuple, keep: SnapshotKeeper) -> Tuple[int, int]:
     """Run blocks of ``block`` steps with the nodes' kernels, keeping the due states."""
     geo, edofs, prof, amp, wn, ph, kinks, mt, ct, ut, nm, veh, kin, u, v, a, z = common
-    out_x, out_f, out_z, out_s, out_rec = outs
-    nax, n_free, dt = veh.shape[0], u.shape[0], float(nm[6])
-    tyred = tyred_axles(veh)
-    xs, xds, fs, zs = (np.zeros((block, nax)) for _ in range(4))
-    surfs = np.zeros((block, nax, 4))
-    us, vs = np.zeros((1, n_free)), np.zeros((1, n_free))
-    one = [(xs[j:j + 1], surfs[j:j + 1], fs[j:j + 1], zs[j:j + 1]) for j in range(block)]
-    xprev = np.zeros(nax)
-    kernels.kinematics(kin, k0 * dt, xprev, np.zeros(nax))
-    k, exchanges = 0, 0
-    while k < m:
-        mb = min(block, m - k)
-        for j in range(mb):
-            kernels.kinematics(kin, (k0 + k + j + 1) * dt, xs[j], xds[j])
+    us, vs = np.zeros((1, u.shape[0])), np.zeros((1, u.shape[0]))
+
+    def predict(xs, xds, xprev, f_hold, surfs):
         kernels.predict_surfaces(geo, edofs, prof, amp, wn, ph, kinks, mt, ct, ut, nm, u, v, a,
-                                 xs[:mb], xds[:mb], xprev, f_hold, surfs[:mb])
-        exchanges += 1
-        for j in range(mb):
-            x1, s1, f1, z1 = one[j]
-            kernels.vehicle_steps(veh, z, s1, nm, f1, z1)
-            kernels.structure_steps(geo, edofs, prof[4], mt, ct, ut, nm, u, v, a, x1, f1, us,
-                                    vs)
-            r = k + j + 1
-            out_x[r], out_f[r], out_z[r] = xs[j], fs[j], zs[j]
-            out_s[r] = wheel_row(surfs[j], z, tyred)
-            _record(*rec, u, out_rec[r])
-            if not math.isfinite(u.sum() + fs[j].sum()):   # inf or nan anywhere
-                return r, exchanges
-            if keep.due(k0 + r):
-                keep.take(k0 + r, u, v, a, z, fs[j], surfs[j])
-        xprev[:] = xs[mb - 1]
-        f_hold[:] = fs[mb - 1]
-        k += mb
-    return m, exchanges
+                                 xs, xds, xprev, f_hold, surfs)
+
+    def step(x1, f1, r):
+        kernels.structure_steps(geo, edofs, prof[4], mt, ct, ut, nm, u, v, a, x1, f1, us, vs)
+        return True
+
+    return kept_blocks(kin, veh, nm, (u, v, a, z), block, f_hold, k0, m, rec, outs, keep,
+                       predict, step)
 
 
 def _iterated_steps(common: tuple, solver: SolverConfig, k0: int, m: int, rec: tuple,
                     outs: tuple, keep: SnapshotKeeper) -> Tuple[int, int]:
     """Run the iterated scheme one compiled step at a time, keeping the due states."""
-    geo, edofs, prof, amp, wn, ph, kinks, _, _, _, nm, _, kin, u, v, a, z = common
-    nax = kin.shape[0]
-    dt = float(nm[6])
-    surf = np.zeros((nax, 4))
-    xdot, xprev = np.zeros(nax), np.zeros(nax)
-    buf = (np.zeros(kernels.MAXW, dtype=np.int64), np.zeros(kernels.MAXW), np.zeros(4),
-           np.zeros(4))
-    iters = 0
-    for r in range(1, m + 1):
-        _, it = kernels.run_steps(*common, k0 + r - 1, 1, True, solver.tolerance,
-                                  solver.max_iterations, *rec, *(o[r:r + 1] for o in outs))
-        iters += it
-        if not (np.all(np.isfinite(u)) and np.all(np.isfinite(outs[1][r]))):
-            return r, iters
-        if keep.due(k0 + r):
-            x = outs[0][r]
-            kernels.kinematics(kin, (k0 + r) * dt, xprev, xdot)
-            xprev[:] = outs[0][r - 1]
-            kernels.surface(geo, edofs, prof, amp, wn, ph, kinks, u, v, a, x, xdot, xprev, dt,
-                            surf, *buf)
-            keep.take(k0 + r, u, v, a, z, outs[1][r], surf)
-    return m, iters
+    nm, kin, u, v, a, z = common[10], *common[12:]
+
+    def step(r):
+        return kernels.run_steps(*common, k0 + r - 1, 1, True, solver.tolerance,
+                                 solver.max_iterations, *rec, *(o[r:r + 1] for o in outs))[1]
+
+    return kept_iterated(common[:7], kin, float(nm[6]), (u, v, a, z), k0, m, outs, keep, step)

@@ -19,14 +19,13 @@ from typing import Any, Dict, Optional, Sequence, Tuple
 import numpy as np
 
 from vbi_twin.core import kernels
+from vbi_twin.core.drive_kept import kept_blocks, kept_iterated
 from vbi_twin.core.errors import ConfigError
 from vbi_twin.core.kernels import tensionless as tk
 from vbi_twin.core.kernels import tensionless_loops as tloops
-from vbi_twin.core.kernels.coupled_loops import _record
 from vbi_twin.core.model import Model, StructuralModel
 from vbi_twin.core.settlement import tensionless_inputs
 from vbi_twin.core.slab_static import foundation_points, tensionless_static, uniform_load
-from vbi_twin.core.vehicles import tyred_axles, wheel_row
 
 #: Soil surface ``(u_s, du_s/dx)`` at the foundation points of a slab (m, -), by slab name.
 SoilSurfaces = Dict[str, Tuple[np.ndarray, np.ndarray]]
@@ -269,25 +268,13 @@ def _iterated(common: tuple, solver: Any, k0: int, m: int, cm: ContactModel, rec
     if keep is None:
         return tloops.tl_run_steps(*common, k0, m, tol, max_it, cm.weights, *rec,
                                    *(o[1:] for o in outs), out_c[1:])
-    geo, edofs, prof, amp, wn, ph, kinks, _, _, _, _, kin, u, v, a, z = common
-    nax, dt = kin.shape[0], float(common[9][6])
-    surf, xdot, xprev = np.zeros((nax, 4)), np.zeros(nax), np.zeros(nax)
-    buf = (np.zeros(kernels.MAXW, dtype=np.int64), np.zeros(kernels.MAXW), np.zeros(4),
-           np.zeros(4))
-    total = 0
-    for r in range(1, m + 1):
-        _, it = tloops.tl_run_steps(*common, k0 + r - 1, 1, tol, max_it, cm.weights, *rec,
-                                    *(o[r:r + 1] for o in outs), out_c[r:r + 1])
-        total += it
-        if not (np.all(np.isfinite(u)) and np.all(np.isfinite(outs[1][r]))):
-            return r, total
-        if keep.due(k0 + r):
-            kernels.kinematics(kin, (k0 + r) * dt, xprev, xdot)
-            xprev[:] = outs[0][r - 1]
-            kernels.surface(geo, edofs, prof, amp, wn, ph, kinks, u, v, a, outs[0][r], xdot,
-                            xprev, dt, surf, *buf)
-            keep.take(k0 + r, u, v, a, z, outs[1][r], surf)
-    return m, total
+    nm, kin, u, v, a, z = common[9], *common[11:]
+
+    def step(r):
+        return tloops.tl_run_steps(*common, k0 + r - 1, 1, tol, max_it, cm.weights, *rec,
+                                   *(o[r:r + 1] for o in outs), out_c[r:r + 1])[1]
+
+    return kept_iterated(common[:7], kin, float(nm[6]), (u, v, a, z), k0, m, outs, keep, step)
 
 
 def _kept_blocks(common: tuple, block: int, f_hold: np.ndarray, k0: int, m: int,
@@ -295,41 +282,22 @@ def _kept_blocks(common: tuple, block: int, f_hold: np.ndarray, k0: int, m: int,
                  keep: Any) -> Tuple[int, int]:
     """Blocks one step at a time, keeping the due states (the snapshot path)."""
     geo, edofs, prof, amp, wn, ph, kinks, tl, st, nm, veh, kin, u, v, a, z = common
-    out_x, out_f, out_z, out_s, out_rec = outs
-    nax, n_free, dt = veh.shape[0], u.shape[0], float(nm[6])
-    xs, xds, fs, zs = (np.zeros((block, nax)) for _ in range(4))
-    surfs = np.zeros((block, nax, 4))
+    n_free = u.shape[0]
     us, vs, cs = np.zeros((1, n_free)), np.zeros((1, n_free)), np.zeros((1, out_c.shape[1]))
-    xprev = np.zeros(nax)
     sc = tk.tl_scratch(n_free)
-    tyred = tyred_axles(veh)
-    kernels.kinematics(kin, k0 * dt, xprev, np.zeros(nax))
-    k, exchanges = 0, 0
-    while k < m:
-        mb = min(block, m - k)
-        for j in range(mb):
-            kernels.kinematics(kin, (k0 + k + j + 1) * dt, xs[j], xds[j])
+
+    def predict(xs, xds, xprev, f_hold, surfs):
         tloops.tl_predict_surfaces(geo, edofs, prof, amp, wn, ph, kinks, tl, st, nm, u, v, a,
-                                   xs[:mb], xds[:mb], xprev, f_hold, surfs[:mb], sc)
-        exchanges += 1
-        for j in range(mb):
-            kernels.vehicle_steps(veh, z, surfs[j:j + 1], nm, fs[j:j + 1], zs[j:j + 1])
-            ok = tloops.tl_structure_steps(geo, edofs, prof[4], tl, st, nm, u, v, a,
-                                           xs[j:j + 1], fs[j:j + 1], cm.weights, us, vs, cs,
-                                           sc)
-            r = k + j + 1
-            out_x[r], out_f[r], out_z[r] = xs[j], fs[j], zs[j]
-            out_s[r] = wheel_row(surfs[j], z, tyred)
-            out_c[r] = cs[0]
-            _record(*rec, u, out_rec[r])
-            if ok < 1 or not np.isfinite(u.sum() + fs[j].sum()):
-                return r, exchanges
-            if keep.due(k0 + r):
-                keep.take(k0 + r, u, v, a, z, fs[j], surfs[j])
-        xprev[:] = xs[mb - 1]
-        f_hold[:] = fs[mb - 1]
-        k += mb
-    return m, exchanges
+                                   xs, xds, xprev, f_hold, surfs, sc)
+
+    def step(x1, f1, r):
+        ok = tloops.tl_structure_steps(geo, edofs, prof[4], tl, st, nm, u, v, a, x1, f1,
+                                       cm.weights, us, vs, cs, sc)
+        out_c[r] = cs[0]
+        return ok >= 1
+
+    return kept_blocks(kin, veh, nm, (u, v, a, z), block, f_hold, k0, m, rec, outs, keep,
+                       predict, step)
 
 
 def contact_columns(run: Optional[ContactRun], n: int) -> Sequence[Tuple[str, np.ndarray]]:
