@@ -277,3 +277,30 @@ def test_the_monitor_side_runs_without_ros():
     proc = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
                           env=dict(os.environ), timeout=120, check=False)
     assert proc.returncode == 0, proc.stderr
+
+
+def test_the_live_crossings_csv_names_the_run_of_each_crossing(tmp_path):
+    """The rows of several runs (vbi/reset) in one CSV: the run first, then traffic's columns."""
+    import csv
+    from vbi_twin.core.crossings import CROSSING_COLUMNS
+    from vbi_twin.io.traffic import CrossingCsv
+    from vbi_twin.protocol import monitor_report as mr
+    cfg = VbiConfig()
+    model = build_model(cfg)
+    res = simulate(cfg, model)
+    path = tmp_path / 'crossings.csv'
+    out = CrossingCsv(path, mr.LIVE_CROSSING_COLUMNS)
+    for run in (1, 2):
+        state = side(cfg, model)
+        feed(state, *columns(res))
+        for _, crossing in kinds(state, 'crossing'):
+            out.write(mr.live_crossing_row(crossing, run))
+    out.close()
+    with open(path, newline='') as fh:
+        header = next(csv.reader(fh))
+        fh.seek(0)
+        rows = list(csv.DictReader(fh))
+    assert header == ['run', *CROSSING_COLUMNS]
+    assert [r['run'] for r in rows] == ['1', '2']
+    assert rows[0]['impact_factor'] == rows[1]['impact_factor']
+    assert float(rows[0]['impact_factor']) == pytest.approx(res.impact_factor, rel=1e-9)

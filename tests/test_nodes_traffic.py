@@ -67,6 +67,7 @@ def test_feed_file_crossings_equal_the_in_process_stream(ros_domain_id, tmp_path
     with open(out_csv, newline='') as fh:
         rows = list(csv.DictReader(fh))
     assert [float(r['impact_factor']) for r in rows] == [c['impact_factor'] for c in got]
+    assert [r['run'] for r in rows] == ['1'] * len(got)         # one run (no vbi/reset)
     assert [r['exceeds_limit'] == 'True' for r in rows] == [c['impact_factor'] > 1.33
                                                             for c in got]
     # the feed counters (also on /diagnostics): 4 accepted, 2 rejected with their reasons

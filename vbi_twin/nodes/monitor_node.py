@@ -40,7 +40,6 @@ from std_msgs.msg import Float64, Float64MultiArray, String
 
 from vbi_twin import topics as tp
 from vbi_twin.qos import RESULTS_QOS
-from vbi_twin.core.crossings import CROSSING_COLUMNS
 from vbi_twin.core.errors import ConfigError
 from vbi_twin.core.model import build_model
 from vbi_twin.nodes import messages as m
@@ -88,7 +87,7 @@ class MonitorNode(TwinNode):
         self.crossings_csv = None
         if s['crossings_csv']:
             from vbi_twin.io.traffic import CrossingCsv
-            self.crossings_csv = CrossingCsv(s['crossings_csv'], CROSSING_COLUMNS)
+            self.crossings_csv = CrossingCsv(s['crossings_csv'], mr.LIVE_CROSSING_COLUMNS)
         if self.state.traffic:
             self.create_subscription(String, m.TRAFFIC_VEHICLES, self._on_admission,
                                      m.STEP_QOS)
@@ -195,7 +194,7 @@ class MonitorNode(TwinNode):
                 self._send(self.pub_crossings, String(data=json.dumps(res.entry())))
                 self._send(self.pub_crossing_status, m.crossing_status(res))
                 if self.crossings_csv is not None:
-                    self.crossings_csv.write(res.as_row())
+                    self.crossings_csv.write(mr.live_crossing_row(res, self.run_id))
                 # rclpy fixes the severity of each call site: one site per severity
                 if res.exceeds_limit or not res.complete:
                     log.warning(mr.crossing_text(res))

@@ -17,6 +17,10 @@ import numpy as np
 from vbi_twin.core.crossings import CROSSING_COLUMNS, CrossingResult, Extremes
 
 #: Columns of ``midspans.csv`` (history keys) and its header.
+#: Columns of the live twin's crossings CSV: the run (``vbi/reset`` starts the next) first,
+#: then those of ``vbi-twin traffic``'s (:data:`~vbi_twin.core.crossings.CROSSING_COLUMNS`).
+LIVE_CROSSING_COLUMNS = ('run',) + CROSSING_COLUMNS
+
 HISTORY_COLUMNS = ('t', 'deck_mid', 'deck_mid_static', 'deck_moment', 'deck_moment_static',
                    'slab1_mid', 'slab2_mid')
 HISTORY_HEADER = ('t_s,deck_mid_m,deck_mid_static_m,deck_moment_Nm,deck_moment_static_Nm,'
@@ -76,6 +80,11 @@ def crossing_values(res: CrossingResult) -> Tuple[bool, str, Dict[str, Any]]:
     row = res.as_row()
     return (bool(res.exceeds_limit or not res.complete), crossing_text(res),
             {k: row[k] for k in CROSSING_COLUMNS})
+
+
+def live_crossing_row(res: CrossingResult, run: int) -> Dict[str, Any]:
+    """Return the CSV row of a finished crossing of run ``run`` (:data:`LIVE_CROSSING_COLUMNS`)."""
+    return {'run': int(run), **res.as_row()}
 
 
 def run_problems(*, bridge_failed: str, finished: bool, steps_taken: int, steps_topic: str,
