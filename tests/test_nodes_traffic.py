@@ -10,6 +10,7 @@ counted.  What the truck's protocol machine does with the slots is tested in mem
 
 import csv
 import json
+import math
 import os
 from pathlib import Path
 import subprocess
@@ -78,6 +79,31 @@ def test_feed_file_crossings_equal_the_in_process_stream(ros_domain_id, tmp_path
     assert traffic['traffic/no_slot'] == 0
     # nobody on the corridor between vehicles: those steps needed no exchange
     assert tw['steps_exchanged'] < res['steps']
+
+
+def test_rigid_slot_vehicles_publish_their_bodies_live(ros_domain_id, tmp_path):
+    """WIM records built as rigid bodies: the slots' state topics carry bounce and pitch."""
+    from vbi_twin.io.mcap_rosbag2 import Recording
+    feed = small_feed(tmp_path / 'feed.csv', 2)
+    out = tmp_path / 'run.mcap'
+    rc, res, err = launch(['--traffic', str(feed), '--vehicle-model', 'rigid', '--record',
+                           str(out)], ros_domain_id)
+    assert rc == 0 and res['twin']['complete'], err[-3000:]
+    rec = Recording(out)
+    topics = [t for t in rec.topics if t.startswith('/vbi/trucks/slot') and
+              t.endswith('/state') and rec.topics[t].message_count]
+    assert topics, sorted(rec.topics)
+    pitched = 0
+    for topic in topics:
+        dec = rec.decoder(topic)
+        for raw in rec.messages([topic]):
+            msg = dec(raw.data)
+            slot = topic.split('/')[3]
+            names = list(msg.name)
+            assert len(msg.position) == len(names) and all(map(math.isfinite, msg.position))
+            if f'{slot}/body0/pitch' in names:
+                pitched += abs(msg.position[names.index(f'{slot}/body0/pitch')]) > 0.0
+    assert pitched > 10
 
 
 PUBLISHER = textwrap.dedent('''
