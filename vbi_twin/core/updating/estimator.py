@@ -6,7 +6,8 @@ residuals of all crossings and sensors form one weighted least-squares problem
 (:func:`vbi_twin.core.updating.solve.solve`) in the scaled parameters of
 :mod:`vbi_twin.core.updating.keys`.  The ``m + 1`` runs of an iteration (the trial point and
 its perturbations, times the crossings) go to a :class:`~vbi_twin.core.updating.forward.Runner`
-together: a pool of ``workers`` processes, or one process.
+together: a pool of ``workers`` processes, or one process; the runs that share a structural
+model run as one batch (:mod:`vbi_twin.core.updating.batching`).
 """
 
 from __future__ import annotations
@@ -223,7 +224,7 @@ def estimate(configs: Sequence[VbiConfig], measurements: Sequence[Any],
              params: Sequence[str], *, noise_std: NoiseStd = None, max_iterations: int = 40,
              workers: int = 1, central: bool = False, sources: Sequence[str] = (),
              correlated: bool = True, smooth_s: float = SMOOTH_S,
-             scan: bool = False, rescue: bool = True) -> Estimate:
+             scan: bool = False, rescue: bool = True, batched: bool = True) -> Estimate:
     """
     Update the parameters ``params`` of the twin from measured crossings.
 
@@ -261,6 +262,10 @@ def estimate(configs: Sequence[VbiConfig], measurements: Sequence[Any],
         noise, or residuals correlated over more than 3 samples), search each log
         parameter alone over :data:`RESCUE_DECADES` around it and refit from a better
         point.
+    batched : bool
+        Run the forward runs that share a structural model together through the batched
+        engine (the crossings of a trial point, perturbations of vehicle keys; the same
+        numbers); False runs each alone (the reference).
 
     Returns
     -------
@@ -280,7 +285,7 @@ def estimate(configs: Sequence[VbiConfig], measurements: Sequence[Any],
     keys = problem.keys[0]
     given = problem.given_noise(noise_std)
     theta0 = np.zeros(len(names))
-    with Runner(workers) as runner:
+    with Runner(workers, batched) as runner:
         ev = _Evaluator(problem, runner)
         first = problem.jobs(theta0)
         if first is None:

@@ -4,7 +4,8 @@ The forward model of an update: configuration -> crossing -> virtual sensors at 
 A :class:`Crossing` is one measured crossing with the configuration of its vehicles; its
 residuals at trial parameters are ``twin - measured`` on the samples that were measured
 (NaN gaps left out) of the sensors the file has.  :class:`Runner` runs many configurations
-(the trial point and its perturbations) serially or in a pool of processes.
+(the trial point and its perturbations) serially or in a pool of processes, batched by
+structural model (:mod:`vbi_twin.core.updating.batching`) or one by one.
 """
 
 from __future__ import annotations
@@ -178,13 +179,19 @@ class Runner:
     """
     Run forward jobs serially (``workers <= 1``) or in a pool of ``workers`` processes.
 
+    With ``batched`` (the default) the jobs that share a structural model are one unit of
+    work and run through the batched engine (:mod:`vbi_twin.core.updating.batching`: the same
+    numbers as one by one); the units are what the pool's workers get.  ``batched=False``
+    runs every job alone with :func:`predict` (the reference).
+
     The pool starts on the first parallel map and lives until :meth:`close` (use as a
     context manager); with the ``fork`` start method the workers inherit the compiled
     kernels of the parent.
     """
 
-    def __init__(self, workers: int = 1) -> None:
+    def __init__(self, workers: int = 1, batched: bool = True) -> None:
         self.workers = max(1, int(workers))
+        self.batched = bool(batched)
         self._pool: Optional[concurrent.futures.ProcessPoolExecutor] = None
 
     def __enter__(self) -> 'Runner':
@@ -199,12 +206,26 @@ class Runner:
             self._pool.shutdown(wait=True, cancel_futures=True)
             self._pool = None
 
-    def map(self, jobs: Sequence[Job]) -> List[Optional[Dict[str, np.ndarray]]]:
-        """Return the sensors of each job (None for a run that failed), in order."""
-        if self.workers <= 1 or len(jobs) <= 1:
-            with one_blas_thread():
-                return [_run(j) for j in jobs]
+    def _mapper(self, units: int) -> Any:
+        if self.workers <= 1 or units <= 1:
+            return None
         if self._pool is None:
             self._pool = concurrent.futures.ProcessPoolExecutor(
                 max_workers=self.workers, mp_context=_context(), initializer=_init_worker)
-        return list(self._pool.map(_run, jobs))
+        return self._pool.map
+
+    def map(self, jobs: Sequence[Job]) -> List[Optional[Dict[str, np.ndarray]]]:
+        """Return the sensors of each job (None for a run that failed), in order."""
+        if self.batched:
+            from vbi_twin.core.updating import batching
+            groups = batching.units(jobs, self.workers)
+            mapper = self._mapper(len(groups))
+            if mapper is None:
+                with one_blas_thread():
+                    return batching.run_units(jobs, groups)
+            return batching.run_units(jobs, groups, mapper)
+        mapper = self._mapper(len(jobs))
+        if mapper is None:
+            with one_blas_thread():
+                return [_run(j) for j in jobs]
+        return list(mapper(_run, jobs))
