@@ -12,6 +12,10 @@ errors of the estimates against the truth in units of their reported std.  The t
 under 10 s on this 2-core machine (issue 15, section 6).  The machine is shared: the
 ``uptime`` load is printed with the numbers.
 
+``--crossings N`` fits N crossings of the same truth at once (HL93 at 100, 85, 70 ... km/h):
+their runs at a trial point share the structure and go through the batched engine together;
+``--one-by-one`` runs every forward run alone (the reference path).
+
 Run: ``.venv/bin/python benchmarks/bench_estimate.py [--workers 1 2] [--repeat 2] [--json]``.
 """
 
@@ -41,16 +45,18 @@ SENSORS = ['sensors.names=[d_mid, s1_mid, s2_mid]',
            'sensors.s2_mid={structure: slab2, position: 3.0, quantity: displacement}']
 
 
-def case(k2: float, k0: float, seed: int, e_start: float = 1.0):
-    """Return (start config, measurements, truth) of the benchmark."""
+def case(k2: float, k0: float, seed: int, e_start: float = 1.0, crossing: int = 0):
+    """Return (start config, measurements, truth) of the benchmark's crossing ``crossing``."""
     path = ROOT / 'config' / 'la_son_tuy_loan.yaml'
     base = ['soil.mapping=direct', f'soil.winkler={k0!r}',
             'solver.damping_ratios=[0.02, 0.02]'] + SENSORS
+    if crossing:
+        base.append(f'vehicles.0.speed={(100.0 - 15.0 * crossing) / 3.6!r}')
     truth = {'deck.modulus': 0.9 * E0, 'soil1.winkler': k2 / 10.0, 'soil2.winkler': k2}
     res = simulate(load_config(path, base + [f'{k}={v!r}' for k, v in truth.items()]))
     base.append(f'deck.modulus={e_start * E0!r}')
     t = res.t[::2]
-    rng = np.random.default_rng(seed)
+    rng = np.random.default_rng(seed + 1000 * crossing)
     vals = {k: v + 0.02 * np.max(np.abs(v)) * rng.standard_normal(len(v))
             for k, v in sensors.sample(res, t).items()}
     return load_config(path, base), sensors.Measurements(t, vals, 'synthetic'), truth
@@ -66,18 +72,25 @@ def main() -> int:
     ap.add_argument('--e-start', type=float, default=1.0,
                     help='start deck modulus as a fraction of the nominal (truth: 0.9)')
     ap.add_argument('--seed', type=int, default=0)
+    ap.add_argument('--crossings', type=int, default=1, help='measured crossings fitted')
+    ap.add_argument('--one-by-one', action='store_true',
+                    help='run every forward run alone (not through the batched engine)')
     ap.add_argument('--json', action='store_true')
     args = ap.parse_args()
-    start, meas, truth = case(args.k2, args.k0, args.seed, args.e_start)
+    cases = [case(args.k2, args.k0, args.seed, args.e_start, i) for i in range(args.crossings)]
+    starts, meas = [c[0] for c in cases], [c[1] for c in cases]
+    truth = cases[0][2]
+    extra = {'batched': False} if args.one_by_one else {}
     rows = []
     for workers in args.workers:
         for rep in range(args.repeat):
             t0 = time.perf_counter()
-            est = estimate([start], [meas], list(truth), workers=workers)
+            est = estimate(starts, meas, list(truth), workers=workers, **extra)
             wall = time.perf_counter() - t0
             errs = {n: est.values[n] / v - 1.0 for n, v in truth.items()}
             zs = {n: (est.values[n] - v) / est.std[n] for n, v in truth.items()}
             rows.append({'workers': workers, 'repeat': rep, 'wall_s': wall, 'runs': est.runs,
+                         'crossings': args.crossings, 'batched': not args.one_by_one,
                          'iterations': est.iterations, 'converged': est.converged,
                          'error': errs, 'error_in_std': zs,
                          'load': os.getloadavg()[0]})
