@@ -13,6 +13,7 @@ import pytest
 
 from vbi_twin.core import sensors
 from vbi_twin.core.errors import DivergenceError
+from vbi_twin.core.model import build_model
 from vbi_twin.core.simulate import simulate
 from vbi_twin.core.updating import batching, estimate
 from vbi_twin.core.updating.forward import predict, Runner
@@ -67,12 +68,16 @@ def test_units_group_runs_by_structure_and_split_for_a_pool():
 
 def test_batched_predictions_equal_one_by_one_over_mixed_crossings():
     # the trial point's crossings share a model; a structural perturbation is its own unit,
-    # a perturbed speed joins the unit of its structure
-    cfgs = [_cfg(c) for c in CROSSINGS]
-    cfgs += [_cfg(CROSSINGS[1], ['deck.modulus=3.3e10']),
-             _cfg(CROSSINGS[2], ['soil1.winkler=5.005e7']), _cfg(['vehicles.hl93.speed=30.03'])]
-    jobs = [(c, _t(c), ('d_mid', 's1_mid', 's1_acc')) for c in cfgs]
-    assert len({len(t) for _, t, _ in jobs}) > 1              # the run lengths differ
+    # a perturbed speed joins the unit of its structure; the runs last as long as their
+    # records (solver.duration, as the estimator sets it)
+    specs = [(c, []) for c in CROSSINGS] + [
+        (CROSSINGS[1], ['deck.modulus=3.3e10']), (CROSSINGS[2], ['soil1.winkler=5.005e7']),
+        (['vehicles.hl93.speed=30.03'], [])]
+    jobs = []
+    for k, (c, base) in enumerate(specs):
+        cfg = _cfg(c + [f'solver.duration={1.3 + 0.1 * k}'], base)
+        jobs.append((cfg, _t(cfg), ('d_mid', 's1_mid', 's1_acc')))
+    assert len({len(t) for _, t, _ in jobs}) == len(jobs)     # the run lengths differ
     assert len(batching.units(jobs)) == 3
     with Runner(1, batched=True) as runner:
         got = runner.map(jobs)
@@ -81,6 +86,12 @@ def test_batched_predictions_equal_one_by_one_over_mixed_crossings():
     n = min(len(got[0]['d_mid']), len(got[1]['d_mid']))
     peak = float(np.max(np.abs(got[0]['d_mid'])))
     assert np.max(np.abs(got[0]['d_mid'][:n] - got[1]['d_mid'][:n])) > 0.01 * peak
+    # a unit builds its structure once: a crossing's model on another's structure
+    a, b = jobs[0][0], jobs[1][0]
+    shared = batching._model(b, a.solver)
+    assert shared.structure is build_model(a).structure
+    assert shared.config is b
+    assert shared.n_steps == build_model(b).n_steps != build_model(a).n_steps
 
 
 def test_a_unit_with_a_refused_or_diverging_run_fails_only_that_run(monkeypatch):

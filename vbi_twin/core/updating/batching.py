@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+import math
 from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
@@ -87,6 +88,27 @@ def _one(job: Job, model: Any = None) -> Prediction:
         return None
 
 
+def _model(cfg: VbiConfig, solver: Any) -> Any:
+    """
+    Build the model of ``cfg`` on the structure of ``solver`` when they differ in the duration.
+
+    The structural model does not depend on the run length, but its cache is keyed by the
+    whole solver section: crossings of one structure with their own durations would each
+    build (and factor) it again.  Built with ``solver`` (another crossing's) and given back
+    its own configuration and number of steps, the model is the one of ``cfg``.
+    """
+    from vbi_twin.core.model import build_model
+    sv = cfg.solver
+    if sv.duration is None or solver is None or sv == solver \
+            or dataclasses.replace(sv, duration=solver.duration) != solver:
+        return build_model(cfg)
+    n_steps = int(math.ceil(sv.duration / sv.dt - 1e-9))
+    if n_steps > sv.max_steps:
+        return build_model(cfg)      # refused there, with its message
+    model = build_model(dataclasses.replace(cfg, solver=solver))
+    return dataclasses.replace(model, config=cfg, n_steps=n_steps)
+
+
 def run_unit(jobs: Sequence[Job]) -> List[Prediction]:
     """
     Run the jobs of one unit, batched where their models share one, and sample their sensors.
@@ -96,14 +118,14 @@ def run_unit(jobs: Sequence[Job]) -> List[Prediction]:
     """
     from vbi_twin.core import sensors
     from vbi_twin.core.batch import not_batched, simulate_batch
-    from vbi_twin.core.model import build_model
     if len(jobs) <= 1:
         return [_one(j) for j in jobs]
     out: List[Prediction] = [None] * len(jobs)
     together, models = [], []
+    solver = jobs[0][0].solver if jobs[0][0].solver.duration is not None else None
     for i, (cfg, t, names) in enumerate(jobs):
         try:
-            model = build_model(cfg)
+            model = _model(cfg, solver)
         except VbiError as exc:
             _LOG.debug('forward run %d refused: %s', i, exc)
             continue
