@@ -7,10 +7,11 @@ sensors (deck midspan, slab midspans) are synthesized from a run of the truth at
 Gaussian noise of 2 % of each channel's peak.  The update starts from the nominal config
 (both Winkler moduli ``--k0``, nominal deck modulus) and estimates ``deck.modulus
 soil1.winkler soil2.winkler``.  Printed per worker count: the wall time of the update
-(warm kernels; the numba cache is loaded before), the forward runs, the iterations and the
-errors of the estimates against the truth in units of their reported std.  The target is
-under 10 s on this 2-core machine (issue 15, section 6).  The machine is shared: the
-``uptime`` load is printed with the numbers.
+(warm kernels; the numba cache is loaded before), the CPU time of this process (with one
+worker the figure to compare on a shared machine; a pool's workers are not in it), the
+forward runs, the iterations and the errors of the estimates against the truth in units of
+their reported std.  The target is under 10 s on this 2-core machine (issue 15, section 6).
+The machine is shared: the ``uptime`` load is printed with the numbers.
 
 ``--crossings N`` fits N crossings of the same truth at once (HL93 at 100, 85, 70 ... km/h):
 their runs at a trial point share the structure and go through the batched engine together;
@@ -84,17 +85,19 @@ def main() -> int:
     rows = []
     for workers in args.workers:
         for rep in range(args.repeat):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             est = estimate(starts, meas, list(truth), workers=workers, **extra)
-            wall = time.perf_counter() - t0
+            wall, cpu = time.perf_counter() - t0, time.process_time() - c0
             errs = {n: est.values[n] / v - 1.0 for n, v in truth.items()}
             zs = {n: (est.values[n] - v) / est.std[n] for n, v in truth.items()}
-            rows.append({'workers': workers, 'repeat': rep, 'wall_s': wall, 'runs': est.runs,
+            rows.append({'workers': workers, 'repeat': rep, 'wall_s': wall, 'cpu_s': cpu,
+                         'runs': est.runs,
                          'crossings': args.crossings, 'batched': not args.one_by_one,
                          'iterations': est.iterations, 'converged': est.converged,
                          'error': errs, 'error_in_std': zs,
                          'load': os.getloadavg()[0]})
-            print(f'workers {workers} #{rep}: {wall:6.2f} s, {est.runs} runs, '
+            print(f'workers {workers} #{rep}: {wall:6.2f} s (cpu {cpu:.2f} s in this process), '
+                  f'{est.runs} runs, '
                   f'{est.iterations} iterations, load {os.getloadavg()[0]:.1f}; errors '
                   + ', '.join(f'{n} {100 * errs[n]:+.2f} % ({zs[n]:+.1f} std)'
                               for n in truth), file=sys.stderr)
