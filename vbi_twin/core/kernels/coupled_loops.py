@@ -17,16 +17,11 @@ import numpy as np
 
 from vbi_twin.core.jit import kernel
 
+from vbi_twin.core.kernels.banded import damped
 from vbi_twin.core.kernels.contact import kinematics, surface, vehicle_step
+from vbi_twin.core.kernels.coupled_parts import load_step, order0_weights, predict_pass
+from vbi_twin.core.kernels.operators import MAXW
 from vbi_twin.core.kernels.tyre import tyred
-from vbi_twin.core.kernels.banded import predict, structure_step
-from vbi_twin.core.kernels.operators import operator_scratch, scatter
-
-
-@kernel
-def _step_scratch(n):
-    """Scratch arrays of :func:`_step_in_place` on ``n`` DOFs: u1, v1, a1, tmp, tmp2, load."""
-    return np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n)
 
 
 @kernel
@@ -63,6 +58,24 @@ def _store_step(row, u, x, f, z, w, out_x, out_f, out_z, out_s, rec_n, rec_d, re
 
 
 @kernel
+def _pass_scratch(n, block, nax):
+    """
+    Scratch of :func:`~.coupled_parts.predict_pass` for blocks of ``block`` steps.
+
+    ``(d0, w0, c0)`` the order-0 weights of a block, ``(uc, vc, ac, load, y, tmp, tmp2)`` of
+    ``n`` entries, ``(ops_d, ops_w, cnt, ds, dw, buf, buf2)`` those of the axle operators.
+    """
+    weights = (np.zeros((block, nax, MAXW), dtype=np.int64), np.zeros((block, nax, MAXW)),
+               np.zeros((block, nax), dtype=np.int64))
+    vectors = (np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n),
+               np.zeros(n))
+    small = (np.zeros((3, MAXW), dtype=np.int64), np.zeros((3, MAXW)),
+             np.zeros(3, dtype=np.int64), np.zeros(MAXW, dtype=np.int64), np.zeros(MAXW),
+             np.zeros(4), np.zeros(4))
+    return weights, vectors, small
+
+
+@kernel
 def run_steps(geo, edofs, prof, amp, wn, ph, kinks, mt, ct, ut, nm, veh, kin, u, v, a, z,
               k0, n_steps, iterate, tol, max_iter, rec_n, rec_d, rec_w,
               out_x, out_f, out_z, out_s, out_rec):
@@ -94,39 +107,48 @@ def run_steps(geo, edofs, prof, amp, wn, ph, kinks, mt, ct, ut, nm, veh, kin, u,
     """
     n = u.shape[0]
     nax = veh.shape[0]
-    dofs, wts, buf, buf2 = operator_scratch()
-    up = np.zeros(n)
-    vp = np.zeros(n)
-    ap = np.zeros(n)
-    u1, v1, a1, tmp, tmp2, load = _step_scratch(n)
-    x = np.zeros(nax)
-    xdot = np.zeros(nax)
-    xprev = np.zeros(nax)
-    surf = np.zeros((nax, 4))
-    f = np.zeros(nax)
-    fold = np.zeros(nax)
-    z1 = np.zeros((nax, z.shape[1]))
+    weights, vectors, small = _pass_scratch(n, 1, nax)
+    x = np.zeros((1, nax))
+    xdot = np.zeros((1, nax))
+    return _steps(geo, edofs, prof, amp, wn, ph, kinks, mt, ct, damped(ct), ut, nm, veh, kin,
+                  u, v, a, z, k0, n_steps, iterate, tol, max_iter, rec_n, rec_d, rec_w, out_x,
+                  out_f, out_z, out_s, out_rec, x, xdot, np.zeros(nax), np.zeros((1, nax, 4)),
+                  np.zeros(nax), np.zeros(nax), np.zeros((nax, z.shape[1])), *weights,
+                  *vectors, *small)
+
+
+@kernel
+def _steps(geo, edofs, prof, amp, wn, ph, kinks, mt, ct, cflag, ut, nm, veh, kin, u, v, a, z,
+           k0, n_steps, iterate, tol, max_iter, rec_n, rec_d, rec_w, out_x, out_f, out_z,
+           out_s, out_rec, xs, xds, xprev, surfs, f, fold, z1, d0, w0, c0, u1, v1, a1, load,
+           y, tmp, tmp2, ops_d, ops_w, cnt, ds, dw, buf, buf2):
+    """Run the loop of :func:`run_steps` on its scratch (weights of one step)."""
+    n = u.shape[0]
+    nax = veh.shape[0]
     nz = z.shape[1]
     dt = nm[6]
     total_iter = 0
+    x, xdot, surf = xs[0], xds[0], surfs[0]
     kinematics(kin, k0 * dt, xprev, xdot)
     for k in range(n_steps):
         t1 = (k0 + k + 1) * dt
         kinematics(kin, t1, x, xdot)
-        predict(nm, u, v, a, up, vp, ap)
         n_it = max_iter if iterate else 1
         for it in range(n_it):
-            if it == 0:
-                surface(geo, edofs, prof, amp, wn, ph, kinks, up, vp, ap, x, xdot, xprev, dt,
-                        surf, dofs, wts, buf, buf2)
+            if it == 0:     # the surface of the predicted state; the axles' weights
+                predict_pass(geo, edofs, prof, amp, wn, ph, kinks, mt, ct, cflag, ut, nm, u,
+                             v, a, xs, xds, xprev, f, surfs, d0, w0, c0, u1, v1, a1, load, y,
+                             tmp, tmp2, ops_d, ops_w, cnt, ds, dw, buf, buf2)
             else:
                 surface(geo, edofs, prof, amp, wn, ph, kinks, u1, v1, a1, x, xdot, xprev, dt,
-                        surf, dofs, wts, buf, buf2)
+                        surf, ds, dw, buf, buf2)
             vehicle_step(veh, z, surf, nm, f, z1)
-            for i in range(n):
-                load[i] = 0.0
-            scatter(geo, edofs, prof[4], x, f, load, dofs, wts, buf, buf2)
-            structure_step(mt, ct, ut, nm, u, v, a, load, u1, v1, a1, tmp, tmp2)
+            if iterate:
+                load_step(mt, ct, cflag, ut, nm, u, v, a, d0[0], w0[0], c0[0], f, load, u1,
+                          v1, a1, y, tmp, tmp2)
+            else:
+                load_step(mt, ct, cflag, ut, nm, u, v, a, d0[0], w0[0], c0[0], f, load, u, v,
+                          a, y, tmp, tmp2)
             total_iter += 1
             if iterate:
                 dmax = 0.0
@@ -139,10 +161,11 @@ def run_steps(geo, edofs, prof, amp, wn, ph, kinks, mt, ct, ut, nm, veh, kin, u,
                     break
         finite = True
         for i in range(n):
-            u[i] = u1[i]
-            v[i] = v1[i]
-            a[i] = a1[i]
-            if not math.isfinite(u1[i]):
+            if iterate:
+                u[i] = u1[i]
+                v[i] = v1[i]
+                a[i] = a1[i]
+            if not math.isfinite(u[i]):
                 finite = False
         for j in range(nax):
             for c in range(nz):
@@ -158,20 +181,6 @@ def run_steps(geo, edofs, prof, amp, wn, ph, kinks, mt, ct, ut, nm, veh, kin, u,
         if not finite:
             return k + 1, total_iter
     return n_steps, total_iter
-
-
-@kernel
-def _step_in_place(geo, edofs, patch, mt, ct, ut, nm, u, v, a, x, f, load, u1, v1, a1, tmp,
-                   tmp2, dofs, wts, buf, buf2):
-    """One structural step of ``(u, v, a)`` in place with forces ``f`` at ``x`` (scratch given)."""
-    for i in range(u.shape[0]):
-        load[i] = 0.0
-    scatter(geo, edofs, patch, x, f, load, dofs, wts, buf, buf2)
-    structure_step(mt, ct, ut, nm, u, v, a, load, u1, v1, a1, tmp, tmp2)
-    for i in range(u.shape[0]):
-        u[i] = u1[i]
-        v[i] = v1[i]
-        a[i] = a1[i]
 
 
 @kernel
@@ -197,28 +206,9 @@ def predict_surfaces(geo, edofs, prof, amp, wn, ph, kinks, mt, ct, ut, nm, u, v,
         Filled with ``(s, ds/dt, d2s/dt2, ds/dx)`` of every axle at every step.
 
     """
-    n = u.shape[0]
-    dofs, wts, buf, buf2 = operator_scratch()
-    uc = u.copy()
-    vc = v.copy()
-    ac = a.copy()
-    up = np.zeros(n)
-    vp = np.zeros(n)
-    ap = np.zeros(n)
-    u1, v1, a1, tmp, tmp2, load = _step_scratch(n)
-    dt = nm[6]
-    n_block = xs.shape[0]
-    for j in range(n_block):
-        predict(nm, uc, vc, ac, up, vp, ap)
-        if j == 0:
-            surface(geo, edofs, prof, amp, wn, ph, kinks, up, vp, ap, xs[j], xds[j], xprev,
-                    dt, out[j], dofs, wts, buf, buf2)
-        else:
-            surface(geo, edofs, prof, amp, wn, ph, kinks, up, vp, ap, xs[j], xds[j],
-                    xs[j - 1], dt, out[j], dofs, wts, buf, buf2)
-        if j + 1 < n_block:
-            _step_in_place(geo, edofs, prof[4], mt, ct, ut, nm, uc, vc, ac, xs[j], f, load,
-                           u1, v1, a1, tmp, tmp2, dofs, wts, buf, buf2)
+    weights, vectors, small = _pass_scratch(u.shape[0], xs.shape[0], xs.shape[1])
+    predict_pass(geo, edofs, prof, amp, wn, ph, kinks, mt, ct, damped(ct), ut, nm, u, v, a, xs,
+                 xds, xprev, f, out, *weights, *vectors, *small)
 
 
 @kernel
@@ -237,11 +227,13 @@ def structure_steps(geo, edofs, patch, mt, ct, ut, nm, u, v, a, xs, fs, out_u, o
 
     """
     n = u.shape[0]
-    dofs, wts, buf, buf2 = operator_scratch()
-    u1, v1, a1, tmp, tmp2, load = _step_scratch(n)
+    cflag = damped(ct)
+    (d0, w0, c0), (load, y, tmp, tmp2, _, _, _), (_, _, _, _, _, buf, buf2) = _pass_scratch(
+        n, 1, xs.shape[1])
     for j in range(xs.shape[0]):
-        _step_in_place(geo, edofs, patch, mt, ct, ut, nm, u, v, a, xs[j], fs[j], load, u1, v1,
-                       a1, tmp, tmp2, dofs, wts, buf, buf2)
+        order0_weights(geo, edofs, patch, xs[j], d0[0], w0[0], c0[0], buf, buf2)
+        load_step(mt, ct, cflag, ut, nm, u, v, a, d0[0], w0[0], c0[0], fs[j], load, u, v, a,
+                  y, tmp, tmp2)
         for i in range(n):
             out_u[j, i] = u[i]
             out_v[j, i] = v[i]
@@ -298,16 +290,23 @@ def run_block_steps(geo, edofs, prof, amp, wn, ph, kinks, mt, ct, ut, nm, veh, k
     """
     n = u.shape[0]
     nax = veh.shape[0]
-    xs = np.zeros((block, nax))
-    xds = np.zeros((block, nax))
-    surfs = np.zeros((block, nax, 4))
-    fs = np.zeros((block, nax))
-    zs = np.zeros((block, nax))
-    ws = np.zeros((block, nax))
-    us = np.zeros((block, n))
-    vs = np.zeros((block, n))
-    xprev = np.zeros(nax)
-    xdot = np.zeros(nax)
+    weights, vectors, small = _pass_scratch(n, block, nax)
+    steps = (np.zeros((block, nax)), np.zeros((block, nax)), np.zeros((block, nax, 4)),
+             np.zeros((block, nax)), np.zeros((block, nax)), np.zeros((block, nax)))
+    return _blocks(geo, edofs, prof, amp, wn, ph, kinks, mt, ct, damped(ct), ut, nm, veh, kin,
+                   u, v, a, z, f_hold, k0, n_steps, block, rec_n, rec_d, rec_w, out_x, out_f,
+                   out_z, out_s, out_rec, *steps, np.zeros(nax), np.zeros(nax),
+                   np.zeros((nax, z.shape[1])), *weights, *vectors, *small)
+
+
+@kernel
+def _blocks(geo, edofs, prof, amp, wn, ph, kinks, mt, ct, cflag, ut, nm, veh, kin, u, v, a, z,
+            f_hold, k0, n_steps, block, rec_n, rec_d, rec_w, out_x, out_f, out_z, out_s,
+            out_rec, xs, xds, surfs, fs, zs, ws, xprev, xdot, z1, d0, w0, c0, uc, vc, ac, load,
+            y, tmp, tmp2, ops_d, ops_w, cnt, ds, dw, buf, buf2):
+    """Run the loop of :func:`run_block_steps` on its scratch."""
+    nax = veh.shape[0]
+    nz = z.shape[1]
     dt = nm[6]
     exchanges = 0
     kinematics(kin, k0 * dt, xprev, xdot)
@@ -316,14 +315,21 @@ def run_block_steps(geo, edofs, prof, amp, wn, ph, kinks, mt, ct, ut, nm, veh, k
         m = min(block, n_steps - k)
         for j in range(m):
             kinematics(kin, (k0 + k + j + 1) * dt, xs[j], xds[j])
-        predict_surfaces(geo, edofs, prof, amp, wn, ph, kinks, mt, ct, ut, nm, u, v, a,
-                         xs[:m], xds[:m], xprev, f_hold, surfs[:m])
+        predict_pass(geo, edofs, prof, amp, wn, ph, kinks, mt, ct, cflag, ut, nm, u, v, a,
+                     xs[:m], xds[:m], xprev, f_hold, surfs[:m], d0, w0, c0, uc, vc, ac, load, y,
+                     tmp, tmp2, ops_d, ops_w, cnt, ds, dw, buf, buf2)
         exchanges += 1
-        _vehicle_block(veh, z, surfs[:m], nm, fs[:m], zs[:m], ws[:m])
-        structure_steps(geo, edofs, prof[4], mt, ct, ut, nm, u, v, a, xs[:m], fs[:m],
-                        us[:m], vs[:m])
         for j in range(m):
-            if not _store_step(k + j, us[j], xs[j], fs[j], zs[j], ws[j], out_x, out_f, out_z,
+            vehicle_step(veh, z, surfs[j], nm, fs[j], z1)
+            for i in range(nax):
+                for c in range(nz):
+                    z[i, c] = z1[i, c]
+                zs[j, i] = z1[i, 0]
+                ws[j, i] = z1[i, 3] if tyred(veh, i) else surfs[j, i, 0]
+        for j in range(m):
+            load_step(mt, ct, cflag, ut, nm, u, v, a, d0[j], w0[j], c0[j], fs[j], load, u, v,
+                      a, y, tmp, tmp2)
+            if not _store_step(k + j, u, xs[j], fs[j], zs[j], ws[j], out_x, out_f, out_z,
                                out_s, rec_n, rec_d, rec_w, out_rec):
                 return k + j + 1, exchanges
         for i in range(nax):
