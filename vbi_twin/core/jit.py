@@ -64,10 +64,20 @@ if ENABLED:
     numba.config.CACHE_DIR = cache_dir()
 
 
-def kernel(fn: Callable) -> Callable:
-    """Compile ``fn`` with numba when enabled, else return it unchanged."""
+def kernel(fn: Optional[Callable] = None, *, inline: bool = False) -> Callable:
+    """
+    Compile ``fn`` with numba when enabled, else return it unchanged.
+
+    ``@kernel(inline=True)`` has numba inline the function into its compiled callers (its
+    body becomes part of theirs: no call, no passing of array structures), for small
+    kernels called in the innermost loops.
+    """
+    if fn is None:
+        return lambda f: kernel(f, inline=inline)
     if not ENABLED:
         return fn
+    if inline:
+        return numba.njit(cache=True, nogil=True, inline='always')(fn)
     return numba.njit(cache=True, nogil=True)(fn)
 
 

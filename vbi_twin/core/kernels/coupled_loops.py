@@ -17,9 +17,9 @@ import numpy as np
 
 from vbi_twin.core.jit import kernel
 
-from vbi_twin.core.kernels.banded import damped
 from vbi_twin.core.kernels.contact import kinematics, surface, vehicle_step
 from vbi_twin.core.kernels.coupled_parts import load_step, order0_weights, predict_pass
+from vbi_twin.core.kernels.newmark_rows import band_columns, damped, rhs_of
 from vbi_twin.core.kernels.operators import MAXW
 from vbi_twin.core.kernels.tyre import tyred
 
@@ -58,17 +58,28 @@ def _store_step(row, u, x, f, z, w, out_x, out_f, out_z, out_s, rec_n, rec_d, re
 
 
 @kernel
+def _bands(mt, ct):
+    """Return ``M`` and ``C`` by diagonals (:func:`~.newmark_rows.band_columns`)."""
+    mb = np.empty((6, mt.shape[0]))
+    cb = np.empty((6, ct.shape[0]))
+    band_columns(mt, mb)
+    band_columns(ct, cb)
+    return mb, cb
+
+
+@kernel
 def _pass_scratch(n, block, nax):
     """
     Scratch of :func:`~.coupled_parts.predict_pass` for blocks of ``block`` steps.
 
-    ``(d0, w0, c0)`` the order-0 weights of a block, ``(uc, vc, ac, load, y, tmp, tmp2)`` of
-    ``n`` entries, ``(ops_d, ops_w, cnt, ds, dw, buf, buf2)`` those of the axle operators.
+    ``(d0, w0, c0)`` the order-0 weights of a block, ``(uc, vc, ac, load, y, tmp, tmp2, rc,
+    ru)`` of ``n`` entries, ``(ops_d, ops_w, cnt, ds, dw, buf, buf2)`` those of the axle
+    operators.
     """
     weights = (np.zeros((block, nax, MAXW), dtype=np.int64), np.zeros((block, nax, MAXW)),
                np.zeros((block, nax), dtype=np.int64))
     vectors = (np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n),
-               np.zeros(n))
+               np.zeros(n), np.zeros(n), np.zeros(n))
     small = (np.zeros((3, MAXW), dtype=np.int64), np.zeros((3, MAXW)),
              np.zeros(3, dtype=np.int64), np.zeros(MAXW, dtype=np.int64), np.zeros(MAXW),
              np.zeros(4), np.zeros(4))
@@ -110,7 +121,8 @@ def run_steps(geo, edofs, prof, amp, wn, ph, kinks, mt, ct, ut, nm, veh, kin, u,
     weights, vectors, small = _pass_scratch(n, 1, nax)
     x = np.zeros((1, nax))
     xdot = np.zeros((1, nax))
-    return _steps(geo, edofs, prof, amp, wn, ph, kinks, mt, ct, damped(ct), ut, nm, veh, kin,
+    mb, cb = _bands(mt, ct)
+    return _steps(geo, edofs, prof, amp, wn, ph, kinks, mb, cb, damped(ct), ut, nm, veh, kin,
                   u, v, a, z, k0, n_steps, iterate, tol, max_iter, rec_n, rec_d, rec_w, out_x,
                   out_f, out_z, out_s, out_rec, x, xdot, np.zeros(nax), np.zeros((1, nax, 4)),
                   np.zeros(nax), np.zeros(nax), np.zeros((nax, z.shape[1])), *weights,
@@ -118,10 +130,10 @@ def run_steps(geo, edofs, prof, amp, wn, ph, kinks, mt, ct, ut, nm, veh, kin, u,
 
 
 @kernel
-def _steps(geo, edofs, prof, amp, wn, ph, kinks, mt, ct, cflag, ut, nm, veh, kin, u, v, a, z,
+def _steps(geo, edofs, prof, amp, wn, ph, kinks, mb, cb, cflag, ut, nm, veh, kin, u, v, a, z,
            k0, n_steps, iterate, tol, max_iter, rec_n, rec_d, rec_w, out_x, out_f, out_z,
            out_s, out_rec, xs, xds, xprev, surfs, f, fold, z1, d0, w0, c0, u1, v1, a1, load,
-           y, tmp, tmp2, ops_d, ops_w, cnt, ds, dw, buf, buf2):
+           y, tmp, tmp2, rc, ru, ops_d, ops_w, cnt, ds, dw, buf, buf2):
     """Run the loop of :func:`run_steps` on its scratch (weights of one step)."""
     n = u.shape[0]
     nax = veh.shape[0]
@@ -129,6 +141,7 @@ def _steps(geo, edofs, prof, amp, wn, ph, kinks, mt, ct, cflag, ut, nm, veh, kin
     dt = nm[6]
     total_iter = 0
     x, xdot, surf = xs[0], xds[0], surfs[0]
+    rhs_of(mb, cb, cflag, nm, u, v, a, ru, tmp, tmp2)
     kinematics(kin, k0 * dt, xprev, xdot)
     for k in range(n_steps):
         t1 = (k0 + k + 1) * dt
@@ -136,19 +149,19 @@ def _steps(geo, edofs, prof, amp, wn, ph, kinks, mt, ct, cflag, ut, nm, veh, kin
         n_it = max_iter if iterate else 1
         for it in range(n_it):
             if it == 0:     # the surface of the predicted state; the axles' weights
-                predict_pass(geo, edofs, prof, amp, wn, ph, kinks, mt, ct, cflag, ut, nm, u,
-                             v, a, xs, xds, xprev, f, surfs, d0, w0, c0, u1, v1, a1, load, y,
-                             tmp, tmp2, ops_d, ops_w, cnt, ds, dw, buf, buf2)
+                predict_pass(geo, edofs, prof, amp, wn, ph, kinks, mb, cb, cflag, ut, nm, u,
+                             v, a, ru, xs, xds, xprev, f, surfs, d0, w0, c0, u1, v1, a1, load,
+                             y, tmp, tmp2, rc, ops_d, ops_w, cnt, ds, dw, buf, buf2)
             else:
                 surface(geo, edofs, prof, amp, wn, ph, kinks, u1, v1, a1, x, xdot, xprev, dt,
                         surf, ds, dw, buf, buf2)
             vehicle_step(veh, z, surf, nm, f, z1)
             if iterate:
-                load_step(mt, ct, cflag, ut, nm, u, v, a, d0[0], w0[0], c0[0], f, load, u1,
-                          v1, a1, y, tmp, tmp2)
+                load_step(mb, cb, cflag, ut, nm, u, v, a, ru, d0[0], w0[0], c0[0], f, load, u1,
+                          v1, a1, rc, y, tmp, tmp2, False)
             else:
-                load_step(mt, ct, cflag, ut, nm, u, v, a, d0[0], w0[0], c0[0], f, load, u, v,
-                          a, y, tmp, tmp2)
+                load_step(mb, cb, cflag, ut, nm, u, v, a, ru, d0[0], w0[0], c0[0], f, load, u,
+                          v, a, ru, y, tmp, tmp2, True)
             total_iter += 1
             if iterate:
                 dmax = 0.0
@@ -167,6 +180,8 @@ def _steps(geo, edofs, prof, amp, wn, ph, kinks, mt, ct, cflag, ut, nm, veh, kin
                 a[i] = a1[i]
             if not math.isfinite(u[i]):
                 finite = False
+        if iterate:
+            rhs_of(mb, cb, cflag, nm, u, v, a, ru, tmp, tmp2)
         for j in range(nax):
             for c in range(nz):
                 z[j, c] = z1[j, c]
@@ -207,8 +222,12 @@ def predict_surfaces(geo, edofs, prof, amp, wn, ph, kinks, mt, ct, ut, nm, u, v,
 
     """
     weights, vectors, small = _pass_scratch(u.shape[0], xs.shape[0], xs.shape[1])
-    predict_pass(geo, edofs, prof, amp, wn, ph, kinks, mt, ct, damped(ct), ut, nm, u, v, a, xs,
-                 xds, xprev, f, out, *weights, *vectors, *small)
+    cflag = damped(ct)
+    mb, cb = _bands(mt, ct)
+    ru = vectors[8]
+    rhs_of(mb, cb, cflag, nm, u, v, a, ru, vectors[5], vectors[6])
+    predict_pass(geo, edofs, prof, amp, wn, ph, kinks, mb, cb, cflag, ut, nm, u, v, a, ru, xs,
+                 xds, xprev, f, out, *weights, *vectors[:8], *small)
 
 
 @kernel
@@ -228,12 +247,14 @@ def structure_steps(geo, edofs, patch, mt, ct, ut, nm, u, v, a, xs, fs, out_u, o
     """
     n = u.shape[0]
     cflag = damped(ct)
-    (d0, w0, c0), (load, y, tmp, tmp2, _, _, _), (_, _, _, _, _, buf, buf2) = _pass_scratch(
-        n, 1, xs.shape[1])
+    mb, cb = _bands(mt, ct)
+    (d0, w0, c0), (load, y, tmp, tmp2, ru, _, _, _, _), (_, _, _, _, _, buf, buf2) = \
+        _pass_scratch(n, 1, xs.shape[1])
+    rhs_of(mb, cb, cflag, nm, u, v, a, ru, tmp, tmp2)
     for j in range(xs.shape[0]):
         order0_weights(geo, edofs, patch, xs[j], d0[0], w0[0], c0[0], buf, buf2)
-        load_step(mt, ct, cflag, ut, nm, u, v, a, d0[0], w0[0], c0[0], fs[j], load, u, v, a,
-                  y, tmp, tmp2)
+        load_step(mb, cb, cflag, ut, nm, u, v, a, ru, d0[0], w0[0], c0[0], fs[j], load, u, v,
+                  a, ru, y, tmp, tmp2, j + 1 < xs.shape[0])
         for i in range(n):
             out_u[j, i] = u[i]
             out_v[j, i] = v[i]
@@ -293,31 +314,33 @@ def run_block_steps(geo, edofs, prof, amp, wn, ph, kinks, mt, ct, ut, nm, veh, k
     weights, vectors, small = _pass_scratch(n, block, nax)
     steps = (np.zeros((block, nax)), np.zeros((block, nax)), np.zeros((block, nax, 4)),
              np.zeros((block, nax)), np.zeros((block, nax)), np.zeros((block, nax)))
-    return _blocks(geo, edofs, prof, amp, wn, ph, kinks, mt, ct, damped(ct), ut, nm, veh, kin,
+    mb, cb = _bands(mt, ct)
+    return _blocks(geo, edofs, prof, amp, wn, ph, kinks, mb, cb, damped(ct), ut, nm, veh, kin,
                    u, v, a, z, f_hold, k0, n_steps, block, rec_n, rec_d, rec_w, out_x, out_f,
                    out_z, out_s, out_rec, *steps, np.zeros(nax), np.zeros(nax),
                    np.zeros((nax, z.shape[1])), *weights, *vectors, *small)
 
 
 @kernel
-def _blocks(geo, edofs, prof, amp, wn, ph, kinks, mt, ct, cflag, ut, nm, veh, kin, u, v, a, z,
+def _blocks(geo, edofs, prof, amp, wn, ph, kinks, mb, cb, cflag, ut, nm, veh, kin, u, v, a, z,
             f_hold, k0, n_steps, block, rec_n, rec_d, rec_w, out_x, out_f, out_z, out_s,
             out_rec, xs, xds, surfs, fs, zs, ws, xprev, xdot, z1, d0, w0, c0, uc, vc, ac, load,
-            y, tmp, tmp2, ops_d, ops_w, cnt, ds, dw, buf, buf2):
+            y, tmp, tmp2, rc, ru, ops_d, ops_w, cnt, ds, dw, buf, buf2):
     """Run the loop of :func:`run_block_steps` on its scratch."""
     nax = veh.shape[0]
     nz = z.shape[1]
     dt = nm[6]
     exchanges = 0
+    rhs_of(mb, cb, cflag, nm, u, v, a, ru, tmp, tmp2)
     kinematics(kin, k0 * dt, xprev, xdot)
     k = 0
     while k < n_steps:
         m = min(block, n_steps - k)
         for j in range(m):
             kinematics(kin, (k0 + k + j + 1) * dt, xs[j], xds[j])
-        predict_pass(geo, edofs, prof, amp, wn, ph, kinks, mt, ct, cflag, ut, nm, u, v, a,
+        predict_pass(geo, edofs, prof, amp, wn, ph, kinks, mb, cb, cflag, ut, nm, u, v, a, ru,
                      xs[:m], xds[:m], xprev, f_hold, surfs[:m], d0, w0, c0, uc, vc, ac, load, y,
-                     tmp, tmp2, ops_d, ops_w, cnt, ds, dw, buf, buf2)
+                     tmp, tmp2, rc, ops_d, ops_w, cnt, ds, dw, buf, buf2)
         exchanges += 1
         for j in range(m):
             vehicle_step(veh, z, surfs[j], nm, fs[j], z1)
@@ -327,8 +350,8 @@ def _blocks(geo, edofs, prof, amp, wn, ph, kinks, mt, ct, cflag, ut, nm, veh, ki
                 zs[j, i] = z1[i, 0]
                 ws[j, i] = z1[i, 3] if tyred(veh, i) else surfs[j, i, 0]
         for j in range(m):
-            load_step(mt, ct, cflag, ut, nm, u, v, a, d0[j], w0[j], c0[j], fs[j], load, u, v,
-                      a, y, tmp, tmp2)
+            load_step(mb, cb, cflag, ut, nm, u, v, a, ru, d0[j], w0[j], c0[j], fs[j], load, u,
+                      v, a, ru, y, tmp, tmp2, True)
             if not _store_step(k + j, u, xs[j], fs[j], zs[j], ws[j], out_x, out_f, out_z,
                                out_s, rec_n, rec_d, rec_w, out_rec):
                 return k + j + 1, exchanges

@@ -7,9 +7,11 @@ load's).  Within a block the axles' positions are known when it starts, so
 :func:`predict_pass` fills the three operators of each axle and step once
 (:func:`~.batched_contact.axle_surfaces`), takes the explicit predictor only at the DOFs they
 read, and keeps the order-0 weights for the loads of the block (:func:`load_step`).  The
-structure steps with :func:`~.banded.newmark_step` in place.  The arithmetic is that of
-:func:`~.contact.surface`, :func:`~.operators.scatter` and :func:`~.banded.structure_step`
-operation for operation, so the numbers are the same bit for bit.
+structure steps with :func:`~.newmark_rows.solve_update`, and the right-hand side of a
+state (:func:`~.newmark_rows.rhs_of`) is summed once for the steps that start from it.  The
+arithmetic is that of :func:`~.contact.surface`, :func:`~.operators.scatter` and
+:func:`~.banded.structure_step` operation for operation, so the numbers are the same bit for
+bit.
 
 The kernels work on :func:`~.borrow.borrow`-ed views of their arguments (no reference counts
 in the calls of every step) and on scratch their callers allocate once per run.
@@ -19,9 +21,9 @@ from __future__ import annotations
 
 from vbi_twin.core.jit import kernel
 
-from vbi_twin.core.kernels.banded import newmark_step
 from vbi_twin.core.kernels.batched_contact import axle_surfaces, scatter_weights
 from vbi_twin.core.kernels.borrow import borrow
+from vbi_twin.core.kernels.newmark_rows import rhs_of, solve_update
 from vbi_twin.core.kernels.operators import operator
 
 
@@ -33,37 +35,43 @@ def order0_weights(geo, edofs, patch, x, d0, w0, c0, buf, buf2):
 
 
 @kernel
-def load_step(mt, ct, cflag, ut, nm, u, v, a, d0, w0, c0, f, load, uo, vo, ao, y, tmp, tmp2):
+def load_step(mb, cb, cflag, ut, nm, u, v, a, rin, d0, w0, c0, f, load, uo, vo, ao, rout, y,
+              tmp, tmp2, carry):
     """
     One structural step from ``(u, v, a)`` to ``(uo, vo, ao)`` with the forces ``f`` (N).
 
     The load is scattered with the order-0 weights ``d0``, ``w0``, ``c0`` of the axles
     (:func:`~.batched_contact.scatter_weights`) into ``load`` (all zero, and zero again on
-    return); the outputs may be the inputs (a step in place).
+    return).  ``mb``, ``cb`` are ``M`` and ``C`` by diagonals and ``rin`` the right-hand side
+    without load of ``(u, v, a)`` (:func:`~.newmark_rows.rhs_of`); with ``carry`` that of
+    the new state is summed into ``rout`` (which may be ``rin``).  The outputs may be the
+    inputs (a step in place).
     """
-    mt, ct, ut, nm = borrow(mt), borrow(ct), borrow(ut), borrow(nm)
-    u, v, a, uo, vo, ao = borrow(u), borrow(v), borrow(a), borrow(uo), borrow(vo), borrow(ao)
     d0, w0, c0, f, load = borrow(d0), borrow(w0), borrow(c0), borrow(f), borrow(load)
-    y, tmp, tmp2 = borrow(y), borrow(tmp), borrow(tmp2)
     n = u.shape[0]
     scatter_weights(d0, w0, c0, f, load.reshape((n, 1)), 0)
-    newmark_step(mt, ct, cflag, ut, nm, u, v, a, load, uo, vo, ao, y, tmp, tmp2)
+    solve_update(ut, nm, u, v, a, rin, load, uo, vo, ao, y)
     for j in range(c0.shape[0]):
         for i in range(c0[j]):
             load[d0[j, i]] = 0.0
+    if carry:
+        rhs_of(mb, cb, cflag, nm, uo, vo, ao, rout, tmp, tmp2)
 
 
 @kernel
-def predict_pass(geo, edofs, prof, amp, wn, ph, kinks, mt, ct, cflag, ut, nm, u, v, a, xs, xds,
-                 xprev, f, out, d0, w0, c0, uc, vc, ac, load, y, tmp, tmp2, ops_d, ops_w, cnt,
-                 ds, dw, buf, buf2):
+def predict_pass(geo, edofs, prof, amp, wn, ph, kinks, mb, cb, cflag, ut, nm, u, v, a, ru, xs,
+                 xds, xprev, f, out, d0, w0, c0, uc, vc, ac, load, y, tmp, tmp2, rc, ops_d, ops_w,
+                 cnt, ds, dw, buf, buf2):
     """
     Surface states under the axles for the ``K`` steps after ``(u, v, a)``, forces held.
 
     :func:`~.coupled_loops.predict_surfaces` (arguments up to ``out``), also filling the
     order-0 weights of the axles at every step of the block: ``d0``, ``w0``
-    (int/float[K, n_axles, MAXW]) and ``c0`` (int[K, n_axles]).  ``uc``, ``vc``, ``ac``,
-    ``y``, ``tmp``, ``tmp2`` are scratch of ``n_free`` entries, ``load`` too (all zero);
+    (int/float[K, n_axles, MAXW]) and ``c0`` (int[K, n_axles]).  ``ru`` is the right-hand
+    side without load of ``(u, v, a)`` (:func:`~.newmark_rows.rhs_of`), ``mb``, ``cb``
+    the bands of ``M`` and ``C`` by diagonals.  ``uc``, ``vc``,
+    ``ac``, ``y``, ``tmp``, ``tmp2``, ``rc`` are scratch of ``n_free`` entries, ``load`` too
+    (all zero);
     ``ops_d``, ``ops_w``, ``cnt``, ``ds``, ``dw``, ``buf``, ``buf2`` the scratch of
     :func:`~.batched_contact.axle_surfaces`.  ``(u, v, a)`` are not changed.
     """
@@ -80,13 +88,13 @@ def predict_pass(geo, edofs, prof, amp, wn, ph, kinks, mt, ct, cflag, ut, nm, u,
     n = u.shape[0]
     dt = nm[6]
     m = xs.shape[0]
-    su, sv, sa = u, v, a
+    su, sv, sa, rs = u, v, a, ru
     for j in range(m):
         xp = xprev if j == 0 else xs[j - 1]
         axle_surfaces(geo, edofs, prof, amp, wn, ph, kinks, su.reshape((n, 1)),
                       sv.reshape((n, 1)), sa.reshape((n, 1)), 0, xs[j], xds[j], xp, dt, out[j],
                       d0[j], w0[j], c0[j], ops_d, ops_w, cnt, ds, dw, buf, buf2)
         if j + 1 < m:
-            load_step(mt, ct, cflag, ut, nm, su, sv, sa, d0[j], w0[j], c0[j], f, load, uc, vc,
-                      ac, y, tmp, tmp2)
-            su, sv, sa = uc, vc, ac
+            load_step(mb, cb, cflag, ut, nm, su, sv, sa, rs, d0[j], w0[j], c0[j], f, load, uc,
+                      vc, ac, rc, y, tmp, tmp2, j + 2 < m)
+            su, sv, sa, rs = uc, vc, ac, rc
