@@ -51,7 +51,7 @@ def axle_weights(geo, edofs, x, patch, dofs, wts, cnt, buf, buf2):
         cnt[o] = n
 
 
-@kernel
+@kernel(inline=True)
 def _predicted(u, v, a, d, b, dt):
     """Return the explicit predictor (:func:`~.banded.predict`) of DOF ``d`` of column ``b``."""
     return (u[d, b] + dt * v[d, b] + 0.5 * dt * dt * a[d, b], v[d, b] + dt * a[d, b],

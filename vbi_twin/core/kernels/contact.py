@@ -60,7 +60,7 @@ def _raw_profile(prof, x, deriv):
     return 0.0
 
 
-@kernel
+@kernel(inline=True)
 def profile(prof, amp, wn, ph, x):
     """
     Return ``(r, dr/dx, d2r/dx2)`` of the profile seen by the wheel at ``x`` (m).
@@ -73,7 +73,7 @@ def profile(prof, amp, wn, ph, x):
     return r0 + s0, r1 + s1, r2 + s2
 
 
-@kernel
+@kernel(inline=True)
 def _base_profile(prof, amp, wn, ph, x):
     a = prof[4]
     if int(prof[0]) == 4:

@@ -21,7 +21,7 @@ from vbi_twin.core.kernels.borrow import borrow
 MAXW = 24
 
 
-@kernel
+@kernel(inline=True)
 def shape(xi, le, phi, deriv, out):
     """
     Fill ``out[4]`` with the ``deriv``-th x-derivative (0, 1, 2) of the w shape functions.
@@ -57,7 +57,7 @@ def shape(xi, le, phi, deriv, out):
         out[3] = le * le * (x4 / 4 - (1 - phi / 2) * x3 / 3 - (phi / 4) * x2) / d
 
 
-@kernel
+@kernel(inline=True)
 def locate(geo, x, side):
     """
     Return ``(structure, element, xi)`` at road coordinate ``x``; structure -1 on ground.
@@ -85,7 +85,7 @@ def locate(geo, x, side):
     return -1, 0, 0.0
 
 
-@kernel
+@kernel(inline=True)
 def _point(geo, edofs, x, side, deriv, scale, dofs, wts, n, buf):
     s, e, xi = locate(geo, x, side)
     if s < 0:
@@ -129,7 +129,7 @@ def _window(geo, edofs, xa, xb, scale, dofs, wts, n, buf, buf2):
     return n
 
 
-@kernel
+@kernel(inline=True)
 def operator(geo, edofs, x, patch, side, order, dofs, wts, buf, buf2):
     """
     Fill sparse weights of the surface operator of ``order`` at ``x``; return their count.
@@ -154,7 +154,7 @@ def operator_scratch():
     return np.zeros(MAXW, dtype=np.int64), np.zeros(MAXW), np.zeros(4), np.zeros(4)
 
 
-@kernel
+@kernel(inline=True)
 def sample(geo, edofs, vec, x, patch, side, order, dofs, wts, buf, buf2):
     """Evaluate the surface operator of ``order`` at ``x`` on the DOF vector ``vec``."""
     n = operator(geo, edofs, x, patch, side, order, dofs, wts, buf, buf2)

@@ -63,7 +63,7 @@ def road_raw(prof, x, deriv):
     return 2.0 * c2 + 6.0 * t * c3
 
 
-@kernel
+@kernel(inline=True)
 def settled_road(prof, x):
     """``(r, dr/dx, d2r/dx2)`` of the settled road at ``x`` (m); zeros without one."""
     if prof.shape[0] <= 5:
