@@ -29,57 +29,86 @@ from vbi_twin.core.kernels.batched_contact import axle_surfaces, scatter_weights
 from vbi_twin.core.kernels.borrow import borrow
 from vbi_twin.core.kernels.contact import kinematics, vehicle_step
 from vbi_twin.core.kernels.coupled_loops import _record
+from vbi_twin.core.kernels.newmark_rows import damped
 from vbi_twin.core.kernels.operators import MAXW
 
 
 @kernel
-def band_matvec2_batch(mt, ct, x1, x2, y, nb):
+def band_matvec2_batch(mt, ct, cflag, x1, x2, y, nb, load):
     """
-    :func:`~.banded.band_matvec2` on the first ``nb`` columns of ``x1``, ``x2``, ``y``.
+    :func:`~.banded.band_matvec2` on the first ``nb`` columns of ``x1``, ``x2``, ``y``, plus load.
 
     Row by row: each ``y[r]`` is summed in the order :func:`~.banded.band_matvec2` adds to
     it (the diagonal, the row's lower band, then the upper band of the columns
     ``r + 1 .. r + 5`` one by one), so the numbers are the same bit for bit, and each entry
-    of ``y`` is written once.
+    of ``y`` is written once; then ``load[r]`` is added to the row (as
+    :func:`~.banded.structure_step` adds the load to the product) and zeroed.  ``cflag``
+    false (``C = 0``) skips the products with ``C``, which add only signed zeros.
     """
     n = x1.shape[0]
     for r in range(n):
+        yr, lr = y[r], load[r]
         m5, c5 = mt[r, 5], ct[r, 5]
         if r >= 5:
             m0, m1, m2, m3, m4 = mt[r, 0], mt[r, 1], mt[r, 2], mt[r, 3], mt[r, 4]
             c0, c1, c2, c3, c4 = ct[r, 0], ct[r, 1], ct[r, 2], ct[r, 3], ct[r, 4]
-            for b in range(nb):
-                y[r, b] = ((m5 * x1[r, b] + c5 * x2[r, b])
-                           + (m0 * x1[r - 5, b] + m1 * x1[r - 4, b] + m2 * x1[r - 3, b]
-                              + m3 * x1[r - 2, b] + m4 * x1[r - 1, b] + c0 * x2[r - 5, b]
-                              + c1 * x2[r - 4, b] + c2 * x2[r - 3, b] + c3 * x2[r - 2, b]
-                              + c4 * x2[r - 1, b]))
+            xa, xb, xc, xd, xe, xf = x1[r - 5], x1[r - 4], x1[r - 3], x1[r - 2], x1[r - 1], x1[r]
+            if cflag:
+                wa, wb, wc, wd, we, wf = (x2[r - 5], x2[r - 4], x2[r - 3], x2[r - 2], x2[r - 1],
+                                          x2[r])
+                for b in range(nb):
+                    yr[b] = ((m5 * xf[b] + c5 * wf[b])
+                             + (m0 * xa[b] + m1 * xb[b] + m2 * xc[b] + m3 * xd[b] + m4 * xe[b]
+                                + c0 * wa[b] + c1 * wb[b] + c2 * wc[b] + c3 * wd[b]
+                                + c4 * we[b]))
+            else:
+                for b in range(nb):
+                    yr[b] = (m5 * xf[b]
+                             + (m0 * xa[b] + m1 * xb[b] + m2 * xc[b] + m3 * xd[b] + m4 * xe[b]))
         else:
             for b in range(nb):
-                y[r, b] = m5 * x1[r, b] + c5 * x2[r, b]
+                yr[b] = m5 * x1[r, b] + c5 * x2[r, b] if cflag else m5 * x1[r, b]
             for i in range(0, r):
                 mij = mt[r, 5 + i - r]
                 cij = ct[r, 5 + i - r]
                 for b in range(nb):
-                    y[r, b] += mij * x1[i, b] + cij * x2[i, b]
+                    if cflag:
+                        yr[b] += mij * x1[i, b] + cij * x2[i, b]
+                    else:
+                        yr[b] += mij * x1[i, b]
         if r + 5 < n:
             p1, q1 = mt[r + 1, 4], ct[r + 1, 4]
             p2, q2 = mt[r + 2, 3], ct[r + 2, 3]
             p3, q3 = mt[r + 3, 2], ct[r + 3, 2]
             p4, q4 = mt[r + 4, 1], ct[r + 4, 1]
             p5, q5 = mt[r + 5, 0], ct[r + 5, 0]
-            for b in range(nb):
-                y[r, b] = (((((y[r, b] + (p1 * x1[r + 1, b] + q1 * x2[r + 1, b]))
-                              + (p2 * x1[r + 2, b] + q2 * x2[r + 2, b]))
-                             + (p3 * x1[r + 3, b] + q3 * x2[r + 3, b]))
-                            + (p4 * x1[r + 4, b] + q4 * x2[r + 4, b]))
-                           + (p5 * x1[r + 5, b] + q5 * x2[r + 5, b]))
+            xa, xb, xc, xd, xe = x1[r + 1], x1[r + 2], x1[r + 3], x1[r + 4], x1[r + 5]
+            if cflag:
+                wa, wb, wc, wd, we = x2[r + 1], x2[r + 2], x2[r + 3], x2[r + 4], x2[r + 5]
+                for b in range(nb):
+                    yr[b] = (((((yr[b] + (p1 * xa[b] + q1 * wa[b]))
+                                + (p2 * xb[b] + q2 * wb[b]))
+                               + (p3 * xc[b] + q3 * wc[b]))
+                              + (p4 * xd[b] + q4 * wd[b]))
+                             + (p5 * xe[b] + q5 * we[b])) + lr[b]
+                    lr[b] = 0.0
+            else:
+                for b in range(nb):
+                    yr[b] = (((((yr[b] + p1 * xa[b]) + p2 * xb[b]) + p3 * xc[b]) + p4 * xd[b])
+                             + p5 * xe[b]) + lr[b]
+                    lr[b] = 0.0
         else:
             for k in range(r + 1, n):
                 mij = mt[k, 5 + r - k]
                 cij = ct[k, 5 + r - k]
                 for b in range(nb):
-                    y[r, b] += mij * x1[k, b] + cij * x2[k, b]
+                    if cflag:
+                        yr[b] += mij * x1[k, b] + cij * x2[k, b]
+                    else:
+                        yr[b] += mij * x1[k, b]
+            for b in range(nb):
+                yr[b] += lr[b]
+                lr[b] = 0.0
 
 
 @kernel
@@ -114,25 +143,25 @@ def band_cho_solve_batch(ut, x, nb):
 
 
 @kernel
-def structure_step_batch(mt, ct, ut, nm, u, v, a, load, u1, v1, a1, tmp, tmp2, nb):
+def structure_step_batch(mt, ct, cflag, ut, nm, u, v, a, load, u1, v1, a1, tmp, tmp2, nb):
     """
     :func:`~.banded.structure_step` of the columns ``0 .. nb - 1`` of the (n, B) states.
 
     One banded two-matrix product and one multi-right-hand-side Cholesky solve for them;
     ``(u1, v1, a1)`` receive the new states, ``tmp``, ``tmp2`` are scratch; the columns of
-    ``load`` are zeroed once added.
+    ``load`` are zeroed once added.  ``cflag`` false (``C = 0``) skips the products with
+    ``C`` (:func:`band_matvec2_batch`).
     """
     a0, a1c, a2, a3, a4, a5, dt, gam = nm[0], nm[1], nm[2], nm[3], nm[4], nm[5], nm[6], nm[7]
     n = u.shape[0]
     for i in range(n):
         for b in range(nb):
             tmp[i, b] = a0 * u[i, b] + a2 * v[i, b] + a3 * a[i, b]
-            tmp2[i, b] = a1c * u[i, b] + a4 * v[i, b] + a5 * a[i, b]
-    band_matvec2_batch(mt, ct, tmp, tmp2, u1, nb)
-    for i in range(n):
-        for b in range(nb):
-            u1[i, b] += load[i, b]
-            load[i, b] = 0.0
+    if cflag:
+        for i in range(n):
+            for b in range(nb):
+                tmp2[i, b] = a1c * u[i, b] + a4 * v[i, b] + a5 * a[i, b]
+    band_matvec2_batch(mt, ct, cflag, tmp, tmp2, u1, nb, load)
     band_cho_solve_batch(ut, u1, nb)
     for i in range(n):
         for b in range(nb):
@@ -228,6 +257,7 @@ def _run(geo, edofs, mt, ct, ut, nm, prof, n_prof, amp, wn, ph, n_harm, kinks, n
     n, nb = u.shape
     nz = z.shape[2]
     dt = nm[6]
+    cflag = damped(ct)
     k_total = 0
     for b in range(nb):
         done[b] = n_steps[b]
@@ -259,12 +289,12 @@ def _run(geo, edofs, mt, ct, ut, nm, prof, n_prof, amp, wn, ph, n_harm, kinks, n
             ncol = _columns(mbs, j + 1)
             if j + 1 < m and ncol > 0:
                 if j % 2 == 0:
-                    structure_step_batch(mt, ct, ut, nm, su, sv, sa, load, u1, v1, a1, tmp,
-                                         tmp2, ncol)
+                    structure_step_batch(mt, ct, cflag, ut, nm, su, sv, sa, load, u1, v1, a1,
+                                         tmp, tmp2, ncol)
                     su, sv, sa = u1, v1, a1
                 else:
-                    structure_step_batch(mt, ct, ut, nm, su, sv, sa, load, uc, vc, ac, tmp,
-                                         tmp2, ncol)
+                    structure_step_batch(mt, ct, cflag, ut, nm, su, sv, sa, load, uc, vc, ac,
+                                         tmp, tmp2, ncol)
                     su, sv, sa = uc, vc, ac
         for b in range(nb):         # the vehicles' steps
             na = n_axles[b]
@@ -285,7 +315,8 @@ def _run(geo, edofs, mt, ct, ut, nm, prof, n_prof, amp, wn, ph, n_harm, kinks, n
                 if j < mbs[b]:
                     scatter_weights(d0[j, b], w0[j, b], c0[j, b], fs[j, b, :n_axles[b]],
                                     load, b)
-            structure_step_batch(mt, ct, ut, nm, u, v, a, load, u1, v1, a1, tmp, tmp2, ncol)
+            structure_step_batch(mt, ct, cflag, ut, nm, u, v, a, load, u1, v1, a1, tmp, tmp2,
+                                 ncol)
             lead = 0                # the leading columns all take the step
             while lead < ncol and j < mbs[lead]:
                 lead += 1
