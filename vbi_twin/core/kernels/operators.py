@@ -129,7 +129,7 @@ def _window(geo, edofs, xa, xb, scale, dofs, wts, n, buf, buf2):
     return n
 
 
-@kernel(inline=True)
+@kernel
 def operator(geo, edofs, x, patch, side, order, dofs, wts, buf, buf2):
     """
     Fill sparse weights of the surface operator of ``order`` at ``x``; return their count.
@@ -154,7 +154,7 @@ def operator_scratch():
     return np.zeros(MAXW, dtype=np.int64), np.zeros(MAXW), np.zeros(4), np.zeros(4)
 
 
-@kernel(inline=True)
+@kernel
 def sample(geo, edofs, vec, x, patch, side, order, dofs, wts, buf, buf2):
     """Evaluate the surface operator of ``order`` at ``x`` on the DOF vector ``vec``."""
     n = operator(geo, edofs, x, patch, side, order, dofs, wts, buf, buf2)
@@ -225,5 +225,16 @@ def _influence_into(geo, edofs, patch, g, xs, loads, out, dofs, wts, buf, buf2):
     for t in range(xs.shape[0]):
         acc = 0.0
         for j in range(xs.shape[1]):
-            acc -= loads[j] * sample(geo, edofs, g, xs[t, j], patch, 1, 0, dofs, wts, buf, buf2)
+            if patch > 0.0:
+                val = sample(geo, edofs, g, xs[t, j], patch, 1, 0, dofs, wts, buf, buf2)
+            else:               # sample() of a point contact, written out (no calls)
+                val = 0.0
+                s, e, xi = locate(geo, xs[t, j], 1)
+                if s >= 0:
+                    shape(xi, geo[s, 1], geo[s, 3], 0, buf)
+                    for i in range(4):
+                        d = edofs[s, e, i]
+                        if d >= 0:
+                            val += (1.0 * buf[i]) * g[d]
+            acc -= loads[j] * val
         out[t] = acc
