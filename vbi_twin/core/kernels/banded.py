@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from vbi_twin.core.jit import kernel
+from vbi_twin.core.kernels.newmark_rows import band_columns, newmark_step
 
 #: Half bandwidth of the structures' banded matrices.
 BAND = 5
@@ -98,18 +99,11 @@ def structure_step(mt, ct, ut, nm, u, v, a, load, u1, v1, a1, tmp, tmp2):
     ``mt``, ``ct`` are M and C in the kernels' banded layout, ``ut`` the factor of
     ``K + a0 M + a1 C`` (:func:`factor_for_kernels`); ``load`` is the load at the new time.
     """
-    a0, a1c, a2, a3, a4, a5, dt, gam = nm[0], nm[1], nm[2], nm[3], nm[4], nm[5], nm[6], nm[7]
-    n = u.shape[0]
-    for i in range(n):
-        tmp[i] = a0 * u[i] + a2 * v[i] + a3 * a[i]
-        tmp2[i] = a1c * u[i] + a4 * v[i] + a5 * a[i]
-    band_matvec2(mt, ct, tmp, tmp2, u1)
-    for i in range(n):
-        u1[i] += load[i]
-    band_cho_solve(ut, u1)
-    for i in range(n):
-        a1[i] = a0 * (u1[i] - u[i]) - a2 * v[i] - a3 * a[i]
-        v1[i] = v[i] + dt * ((1.0 - gam) * a[i] + gam * a1[i])
+    mb = np.empty((6, mt.shape[0]))
+    cb = np.empty((6, ct.shape[0]))
+    band_columns(mt, mb)
+    band_columns(ct, cb)
+    newmark_step(mb, cb, True, ut, nm, u, v, a, load, u1, v1, a1, u1, tmp, tmp2)
 
 
 @kernel

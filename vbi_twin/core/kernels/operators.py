@@ -21,7 +21,7 @@ from vbi_twin.core.kernels.borrow import borrow
 MAXW = 24
 
 
-@kernel
+@kernel(inline=True)
 def shape(xi, le, phi, deriv, out):
     """
     Fill ``out[4]`` with the ``deriv``-th x-derivative (0, 1, 2) of the w shape functions.
@@ -57,7 +57,7 @@ def shape(xi, le, phi, deriv, out):
         out[3] = le * le * (x4 / 4 - (1 - phi / 2) * x3 / 3 - (phi / 4) * x2) / d
 
 
-@kernel
+@kernel(inline=True)
 def locate(geo, x, side):
     """
     Return ``(structure, element, xi)`` at road coordinate ``x``; structure -1 on ground.
@@ -85,7 +85,7 @@ def locate(geo, x, side):
     return -1, 0, 0.0
 
 
-@kernel
+@kernel(inline=True)
 def _point(geo, edofs, x, side, deriv, scale, dofs, wts, n, buf):
     s, e, xi = locate(geo, x, side)
     if s < 0:
@@ -225,5 +225,16 @@ def _influence_into(geo, edofs, patch, g, xs, loads, out, dofs, wts, buf, buf2):
     for t in range(xs.shape[0]):
         acc = 0.0
         for j in range(xs.shape[1]):
-            acc -= loads[j] * sample(geo, edofs, g, xs[t, j], patch, 1, 0, dofs, wts, buf, buf2)
+            if patch > 0.0:
+                val = sample(geo, edofs, g, xs[t, j], patch, 1, 0, dofs, wts, buf, buf2)
+            else:               # sample() of a point contact, written out (no calls)
+                val = 0.0
+                s, e, xi = locate(geo, xs[t, j], 1)
+                if s >= 0:
+                    shape(xi, geo[s, 1], geo[s, 3], 0, buf)
+                    for i in range(4):
+                        d = edofs[s, e, i]
+                        if d >= 0:
+                            val += (1.0 * buf[i]) * g[d]
+            acc -= loads[j] * val
         out[t] = acc
