@@ -128,6 +128,7 @@ INTEGRATION_TESTS = frozenset({
     # process pools
     'test_fleet_traffic.py::test_processes_give_the_serial_bytes',
     'test_study_figures.py::test_pool_draws_the_same_pngs_as_serial',
+    'test_study_figures.py::test_pool_draws_the_figures_of_each_study_beside_the_runs',
     # whole studies and estimations through the CLI (every case, the figures)
     'test_bwim_cli.py::test_feed_mode_prints_the_cost323_table',
     'test_estimate_cli.py::test_json_has_the_documented_keys_and_recovers_the_truth',
@@ -141,6 +142,7 @@ INTEGRATION_TESTS = frozenset({
     'test_estimate_lm.py::test_exponential_fit_95_percent_intervals_cover_the_truth',
     'test_bwim_twin.py::test_speed_and_spacings_estimated_from_the_signals',
     'test_estimate_recovery.py::test_95_percent_intervals_cover_the_truth_for_most_noise_seeds',
+    'test_updating_batched.py::test_runs_the_batched_kernel_does_not_cover_fall_back_to_one_by_one',
     'test_mcap_to_rrd.py::test_to_rrd_does_not_depend_on_the_file_order',
     'test_simulation.py::test_case_study_converges_in_dt_and_mesh',
     'test_study.py::test_roughness_statistics',
