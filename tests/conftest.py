@@ -142,7 +142,8 @@ INTEGRATION_TESTS = frozenset({
     'test_estimate_lm.py::test_exponential_fit_95_percent_intervals_cover_the_truth',
     'test_bwim_twin.py::test_speed_and_spacings_estimated_from_the_signals',
     'test_estimate_recovery.py::test_95_percent_intervals_cover_the_truth_for_most_noise_seeds',
-    'test_updating_batched.py::test_runs_the_batched_kernel_does_not_cover_fall_back_to_one_by_one',
+    ('test_updating_batched.py::'
+     'test_runs_the_batched_kernel_does_not_cover_fall_back_to_one_by_one'),
     'test_mcap_to_rrd.py::test_to_rrd_does_not_depend_on_the_file_order',
     'test_simulation.py::test_case_study_converges_in_dt_and_mesh',
     'test_study.py::test_roughness_statistics',
