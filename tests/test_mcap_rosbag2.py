@@ -295,24 +295,39 @@ def test_foxglove_reader_on_recovered_file(session, tmp_path):
     assert all(t['errors'] == 0 and t['trailing'] == 0 for t in out['topics'].values())
 
 
-def test_truncated_file_gives_complete_chunks(tmp_path):
-    msgs = _messages(n=3000)  # 3 s of log time: several 0.8 s chunks
-    path = tmp_path / 'full.mcap'
+@pytest.fixture(scope='module')
+def chunked(tmp_path_factory):
+    """A session of 3 s of log time, at 200 Hz: several 0.8 s chunks."""
+    msgs = _messages(n=600, dt_ns=5_000_000)
+    path = tmp_path_factory.mktemp('chunked') / 'full.mcap'
     _write(path, msgs, flush_thread=False)
+    return path, msgs
+
+
+def test_truncated_file_gives_complete_chunks(chunked, tmp_path):
+    path, msgs = chunked
     full = Recording(path)
     assert full.complete and full.report.chunks >= 4
     data = path.read_bytes()
+    from mcap.reader import make_reader
+    with open(path, 'rb') as f:
+        chunks = make_reader(f).get_summary().chunk_indexes
+    # in the middle of the second, the third and the last chunk; in the summary section
+    ends = [c.chunk_start_offset + c.chunk_length // 2 for c in (chunks[1], chunks[2],
+                                                                 chunks[-1])]
+    ends.append(int(len(data) * 0.97))
+    assert ends[-2] < chunks[-1].chunk_start_offset + chunks[-1].chunk_length < ends[-1]
     prev = -1
-    for frac in (0.2, 0.5, 0.8, 0.97):
-        cut = tmp_path / f'cut{frac}.mcap'
-        cut.write_bytes(data[: int(len(data) * frac)])
+    for i, end in enumerate(ends):
+        cut = tmp_path / f'cut{i}.mcap'
+        cut.write_bytes(data[:end])
         rec = Recording(cut)
         assert not rec.complete
         assert 'ends' in rec.report.problem
         assert 'NOT complete' in rec.report.describe()
         n = rec.report.messages
         assert prev <= n <= len(msgs)
-        if frac < 0.9:  # the last cut only loses part of the summary section
+        if i < 3:  # the last cut only loses part of the summary section
             assert n < len(msgs)
         prev = n
         got = list(rec.messages())
@@ -323,7 +338,7 @@ def test_truncated_file_gives_complete_chunks(tmp_path):
         # what is readable is exactly a prefix in log time of what was written
         ref = sorted(ns for _, _, ns in msgs)[:n]
         assert [m.log_time_ns for m in got] == ref
-        fixed = tmp_path / f'fixed{frac}.mcap'
+        fixed = tmp_path / f'fixed{i}.mcap'
         rep = recover(cut, fixed)
         assert rep.messages == n
         again = Recording(fixed)
@@ -334,10 +349,8 @@ def test_truncated_file_gives_complete_chunks(tmp_path):
     assert prev > 0
 
 
-def test_damaged_chunk_is_skipped(tmp_path):
-    msgs = _messages(n=3000)
-    path = tmp_path / 'full.mcap'
-    _write(path, msgs, flush_thread=False)
+def test_damaged_chunk_is_skipped(chunked, tmp_path):
+    path, msgs = chunked
     from mcap.reader import make_reader
     with open(path, 'rb') as f:
         chunks = make_reader(f).get_summary().chunk_indexes

@@ -5,6 +5,7 @@ A renamed or deleted integration test would otherwise fall silently into the uni
 """
 
 import ast
+import functools
 from pathlib import Path
 
 from conftest import INTEGRATION_FILES, INTEGRATION_TESTS, tier_of
@@ -12,9 +13,14 @@ from conftest import INTEGRATION_FILES, INTEGRATION_TESTS, tier_of
 TESTS = Path(__file__).resolve().parent
 
 
+@functools.lru_cache(maxsize=None)
+def _tree(path):
+    """Return the parsed module at ``path`` (parsed once per test session)."""
+    return ast.parse(path.read_text())
+
+
 def _functions(path):
-    tree = ast.parse(path.read_text())
-    return {n.name for n in ast.walk(tree) if isinstance(n, ast.FunctionDef)}
+    return {n.name for n in ast.walk(_tree(path)) if isinstance(n, ast.FunctionDef)}
 
 
 def test_listed_integration_files_exist():
@@ -92,16 +98,36 @@ _CHEAP_CHILDREN = {
 }
 
 
+def _used_names(tree):
+    """
+    Map each function name to the names and attribute names used in its body.
+
+    One pass over the tree; a nested function's names count for the functions around it too,
+    and the names of two functions of one name are pooled.
+    """
+    used = {}
+
+    def visit(node):
+        names = set()
+        if isinstance(node, ast.Name):
+            names.add(node.id)
+        elif isinstance(node, ast.Attribute):
+            names.add(node.attr)
+        for child in ast.iter_child_nodes(node):
+            names |= visit(child)
+        if isinstance(node, ast.FunctionDef):
+            used.setdefault(node.name, set()).update(names)
+        return names
+
+    visit(tree)
+    return used
+
+
 def _spawning_tests(path):
     """Return the test functions of ``path`` that start a child process, directly or not."""
-    tree = ast.parse(path.read_text())
-    functions = {n.name: n for n in ast.walk(tree) if isinstance(n, ast.FunctionDef)}
-
-    def names(fn):
-        return {n.id for n in ast.walk(fn) if isinstance(n, ast.Name)} \
-            | {n.attr for n in ast.walk(fn) if isinstance(n, ast.Attribute)}
-
-    used = {name: names(fn) for name, fn in functions.items()}
+    if not any(name in path.read_text() for name in _SPAWNS):
+        return []                   # none of the names: nothing to parse
+    used = _used_names(_tree(path))
     spawning = {name for name, u in used.items() if u & _SPAWNS}
     grown = True
     while grown:                    # helpers calling helpers that spawn
@@ -127,7 +153,7 @@ def test_unit_tests_start_no_child_process():
 
 def _marks(path, function):
     """Return the tier markers written on ``function`` or on its whole module."""
-    tree = ast.parse(path.read_text())
+    tree = _tree(path)
     found = []
     for node in ast.walk(tree):
         if isinstance(node, ast.Assign) and any(getattr(t, 'id', '') == 'pytestmark'

@@ -2,11 +2,12 @@
 Rigid-body trucks on the Yang et al. (2004) beam: the monolithic coupled solution.
 
 The beam (25 m, 10 cubic Hermite elements, consistent mass, pinned ends) and the truck (a
-two-axle rigid body; a tractor-semitrailer on a hinge) are written here as one dense linear
-system in (beam DOFs, vehicle coordinates) whose stiffness changes with the axle positions,
-integrated with the average-acceleration Newmark rule at the twin's time step, and compared
-with the twin's iterated, staggered and block couplings (``solver.newmark_gamma: 0.5``, the
-same rule; the default 0.505 adds algorithmic damping on purpose).
+two-axle rigid body; a tractor-semitrailer on a hinge) as one dense linear system in (beam
+DOFs, vehicle coordinates) whose stiffness changes with the axle positions
+(:mod:`tests.dense_reference`), integrated with the average-acceleration Newmark rule at the
+twin's time step, and compared with the twin's iterated, staggered and block couplings
+(``solver.newmark_gamma: 0.5``, the same rule; the default 0.505 adds algorithmic damping on
+purpose).
 """
 
 import dataclasses
@@ -18,81 +19,9 @@ from vbi_twin.core.config import AxleConfig, VehicleConfig
 from vbi_twin.core.simulate import simulate
 from vbi_twin.core.validation import yang_config
 
-L, NE, EI, RHO_A = 25.0, 10, 27.5e9 * 0.12, 2400.0 * 2.0
+from tests.dense_reference import monolithic
+
 V, G = 10.0, 9.81
-
-
-def _beam():
-    """Dense stiffness and mass of the pinned beam (free DOFs) and the free DOF indices."""
-    le = L / NE
-    k = EI / le ** 3 * np.array([[12, 6 * le, -12, 6 * le],
-                                 [6 * le, 4 * le ** 2, -6 * le, 2 * le ** 2],
-                                 [-12, -6 * le, 12, -6 * le],
-                                 [6 * le, 2 * le ** 2, -6 * le, 4 * le ** 2]])
-    m = RHO_A * le / 420 * np.array([[156, 22 * le, 54, -13 * le],
-                                     [22 * le, 4 * le ** 2, 13 * le, -3 * le ** 2],
-                                     [54, 13 * le, 156, -22 * le],
-                                     [-13 * le, -3 * le ** 2, -22 * le, 4 * le ** 2]])
-    n = 2 * (NE + 1)
-    kk, mm = np.zeros((n, n)), np.zeros((n, n))
-    for e in range(NE):
-        s = slice(2 * e, 2 * e + 4)
-        kk[s, s] += k
-        mm[s, s] += m
-    free = [i for i in range(n) if i not in (0, 2 * NE)]
-    return kk[np.ix_(free, free)], mm[np.ix_(free, free)], free
-
-
-def _row(x, free):
-    """Hermite interpolation row of the beam's deflection at ``x`` (zero off the beam)."""
-    row = np.zeros(2 * (NE + 1))
-    if 0.0 <= x <= L:
-        le = L / NE
-        e = min(int(x / le), NE - 1)
-        s = (x - e * le) / le
-        row[2 * e:2 * e + 4] = [1 - 3 * s ** 2 + 2 * s ** 3, le * (s - 2 * s ** 2 + s ** 3),
-                                3 * s ** 2 - 2 * s ** 3, le * (s ** 3 - s ** 2)]
-    return row[free]
-
-
-def _monolithic(offsets, k_s, a_map, m_v, loads, dt, steps):
-    """Midspan deflection (m) and contact forces (N) of the coupled system, steps 0..n."""
-    kb, mb, free = _beam()
-    nb, nq = kb.shape[0], m_v.shape[0]
-    n = nb + nq
-    mass = np.zeros((n, n))
-    mass[:nb, :nb], mass[nb:, nb:] = mb, m_v
-
-    def system(t):
-        k = np.zeros((n, n))
-        f = np.zeros(n)
-        k[:nb, :nb] = kb
-        k[nb:, nb:] = a_map.T @ np.diag(k_s) @ a_map
-        for i, off in enumerate(offsets):
-            r = _row(V * t - off, free)
-            k[:nb, :nb] += k_s[i] * np.outer(r, r)
-            k[:nb, nb:] -= k_s[i] * np.outer(r, a_map[i])
-            k[nb:, :nb] -= k_s[i] * np.outer(a_map[i], r)
-            f[:nb] -= r * loads[i]
-        return k, f
-
-    d, v = np.zeros(n), np.zeros(n)
-    k0, f0 = system(0.0)
-    a = np.linalg.solve(mass, f0 - k0 @ d)
-    mid = free.index(2 * (NE // 2))             # w of the midspan node
-    w, forces = [0.0], [np.array(loads, dtype=float)]
-    c0, c1 = 4.0 / dt ** 2, 4.0 / dt
-    for step in range(1, steps + 1):
-        t = step * dt
-        k, f = system(t)
-        d1 = np.linalg.solve(k + c0 * mass, f + mass @ (c0 * d + c1 * v + a))
-        a1 = c0 * (d1 - d) - c1 * v - a
-        v, d, a = v + dt / 2 * (a + a1), d1, a1
-        w.append(d[mid])
-        forces.append(np.array([loads[i] + k_s[i] * (_row(V * t - off, free) @ d[:nb]
-                                                     - a_map[i] @ d[nb:])
-                                for i, off in enumerate(offsets)]))
-    return np.array(w), np.array(forces)
 
 
 def _rigid():
@@ -143,7 +72,8 @@ def test_twin_couplings_against_the_monolithic_solution(truck):
             cfg.solver, newmark_gamma=0.5, **keys))
         res = simulate(cfg)
         if ref is None:
-            ref = _monolithic(offs, k_s, a_map, m_v, loads, cfg.solver.dt, len(res.t) - 1)
+            ref = monolithic(m_v, np.zeros_like(m_v), a_map, k_s, offs, loads, V,
+                             cfg.solver.dt, len(res.t) - 1)
         w, f = ref
         assert np.max(np.abs(res.contact_force[0] - loads) / loads) <= 1e-12
         err_w = np.max(np.abs(res.deck_mid - w)) / np.max(np.abs(w))
