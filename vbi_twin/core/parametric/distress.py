@@ -30,8 +30,8 @@ import numpy as np
 
 from vbi_twin.core.config import VbiConfig, with_overrides
 from vbi_twin.core.errors import ConfigError
-from vbi_twin.core.parametric.spec import AASHTO_LIMIT, Case, KMH_PER_MS, SPECS, StudyPlan, \
-    Variant
+from vbi_twin.core.parametric.spec import AASHTO_LIMIT, Case, history_speed, SPECS, \
+    StudyPlan, Variant, with_speed
 from vbi_twin.core.vehicles import vehicle_axles
 
 #: Void lengths (m) of the void series.
@@ -121,11 +121,7 @@ def settlement_plan(base: VbiConfig, speeds_kmh: Sequence[float],
             raise ConfigError(key, seq, 'one or more finite values >= 0')
     if any(v <= 0.0 for v in lengths):
         raise ConfigError('--slab-lengths', lengths, 'slab lengths > 0 m')
-    hs = history_speed_kmh
-    if hs is None:
-        hs = round(base.vehicles[0].speed * KMH_PER_MS, 6)
-    if hs <= 0.0:
-        raise ConfigError('--history-speed', hs, 'a speed > 0 km/h')
+    hs = history_speed(base, history_speed_kmh)
     tyred = distress_base(base)
     glued = without_tyres(tyred)
     slab1 = base.slab_of(1)
@@ -167,19 +163,14 @@ def settlement_plan(base: VbiConfig, speeds_kmh: Sequence[float],
             cfg_x = _on(var.config, key, sides, x)
             for v in speeds_kmh:
                 cases.append(Case('settlement', var.name, len(cases), param, float(x),
-                                  float(v), _with_speed(cfg_x, v), sides=True))
+                                  float(v), with_speed(cfg_x, v), sides=True))
     for x in _rounded(h for h in spec.history_values if h <= vals[-1] + 1e-12):
         cfg_x = _on(tyred, 'settlement', (1,), x)
         cases.append(Case('settlement', 'slab 1', len(cases), 'soil1.settlement', x, float(hs),
-                          _with_speed(cfg_x, hs), history=True, sides=True))
+                          with_speed(cfg_x, hs), history=True, sides=True))
     variants = tuple(s[0] for s in series)
     return StudyPlan(spec, vals, tuple(float(v) for v in speeds_kmh), variants, tuple(cases),
                      float(hs))
-
-
-def _with_speed(cfg: VbiConfig, speed_kmh: float) -> VbiConfig:
-    return with_overrides(cfg, {f'vehicles.{i}.speed': speed_kmh / KMH_PER_MS
-                                for i in range(len(cfg.vehicles))})
 
 
 def any_tyres(cfg: VbiConfig) -> bool:

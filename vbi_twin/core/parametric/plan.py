@@ -20,16 +20,11 @@ from vbi_twin.core.parametric.distress import (DEFAULT_SLAB_LENGTHS, DEFAULT_VOI
 from vbi_twin.core.parametric.spec import (Case, DEFAULT_CLASSES, DEFAULT_DEPTHS,
                                            DEFAULT_ROUGH_PATCH, DEFAULT_RUN_IN,
                                            DEFAULT_SEEDS, DIAGNOSTIC_SOIL_MODULUS,
-                                           KMH_PER_MS, PAPER_SPEEDS_KMH, parse_speeds, run_key,
-                                           SPECS, STUDY_NAMES, StudyPlan, StudySpec, Variant)
+                                           history_speed, PAPER_SPEEDS_KMH, parse_speeds,
+                                           run_key, SPECS, STUDY_NAMES, StudyPlan, StudySpec,
+                                           Variant, with_speed)
 from vbi_twin.core.validation import yang_config
 from vbi_twin.core.vehicles import vehicle_axles
-
-
-def with_speed(cfg: VbiConfig, speed_kmh: float) -> VbiConfig:
-    """Return ``cfg`` with every vehicle at ``speed_kmh`` (km/h, stored as m/s)."""
-    return with_overrides(cfg, {f'vehicles.{i}.speed': speed_kmh / KMH_PER_MS
-                                for i in range(len(cfg.vehicles))})
 
 
 def soil_label(cfg: VbiConfig) -> str:
@@ -176,11 +171,7 @@ def plan_study(name: str, base: VbiConfig, speeds_kmh: Sequence[float] = PAPER_S
     vals = tuple(float(v) for v in (values if values is not None else spec.default_values()))
     if not vals:
         raise ConfigError('--values', vals, 'at least one value')
-    hs = history_speed_kmh
-    if hs is None:
-        hs = round(base.vehicles[0].speed * KMH_PER_MS, 6)
-    if hs <= 0.0:
-        raise ConfigError('--history-speed', hs, 'a speed > 0 km/h')
+    hs = history_speed(base, history_speed_kmh)
     if name == 'soil-modulus':
         variants = mapping_variants(base, depths) if mappings else (
             Variant(soil_label(base), base, note='the given configuration'),)

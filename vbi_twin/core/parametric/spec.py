@@ -21,7 +21,7 @@ from typing import Any, Dict, Optional, Tuple
 
 import numpy as np
 
-from vbi_twin.core.config import VbiConfig
+from vbi_twin.core.config import VbiConfig, with_overrides
 from vbi_twin.core.errors import ConfigError
 
 #: km/h per m/s.
@@ -366,3 +366,25 @@ def parse_speeds(text: Optional[str]) -> Tuple[float, ...]:
     if len(set(vals)) != len(vals):
         raise ConfigError('--speeds', text, 'distinct speeds')
     return vals
+
+
+def with_speed(cfg: VbiConfig, speed_kmh: float) -> VbiConfig:
+    """Return ``cfg`` with every vehicle at ``speed_kmh`` (km/h, stored as m/s)."""
+    return with_overrides(cfg, {f'vehicles.{i}.speed': speed_kmh / KMH_PER_MS
+                                for i in range(len(cfg.vehicles))})
+
+
+def history_speed(base: VbiConfig, speed_kmh: Optional[float]) -> float:
+    """
+    Return the speed (km/h) of the time histories: ``speed_kmh``, or the base's first vehicle's.
+
+    Raises
+    ------
+    ConfigError
+        For a speed <= 0.
+
+    """
+    hs = round(base.vehicles[0].speed * KMH_PER_MS, 6) if speed_kmh is None else speed_kmh
+    if hs <= 0.0:
+        raise ConfigError('--history-speed', hs, 'a speed > 0 km/h')
+    return hs

@@ -229,19 +229,21 @@ class RigidVehicle:
 
     def stiffness_matrix(self) -> np.ndarray:
         """Return ``K = S^T K_s S`` (n_free, n_free) of the suspensions on a fixed road."""
-        if not self.beams:
-            a = self.axle_map()
-            return a.T @ (np.asarray(self.stiffness)[:, None] * a)
-        s, k, _ = self.support_map()
-        return s.T @ (k[:, None] * s)
+        return self._supports_matrix(1)
 
     def damping_matrix(self) -> np.ndarray:
         """Return ``C = S^T C_s S`` (n_free, n_free) of the suspensions on a fixed road."""
+        return self._supports_matrix(2)
+
+    def _supports_matrix(self, which: int) -> np.ndarray:
+        """``S^T D S`` with ``D`` the supports' stiffness (``which`` 1) or damping (2)."""
         if not self.beams:
             a = self.axle_map()
-            return a.T @ (np.asarray(self.damping)[:, None] * a)
-        s, _, c = self.support_map()
-        return s.T @ (c[:, None] * s)
+            per_axle = self.stiffness if which == 1 else self.damping
+            return a.T @ (np.asarray(per_axle)[:, None] * a)
+        maps = self.support_map()
+        s = maps[0]
+        return s.T @ (maps[which][:, None] * s)
 
     def gravity_load(self, gravity: float) -> np.ndarray:
         """Generalized weight ``T^T (m_b g, 0, ...)`` (n_free,) (N, N m), downward +."""

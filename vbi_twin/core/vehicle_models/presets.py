@@ -30,40 +30,24 @@ from vbi_twin.core.vehicle_models.bodies import Body, RigidVehicle
 @dataclass(frozen=True)
 class RigidPreset:
     """
-    A published rigid-body vehicle: bodies, hinges and per-axle parameters.
+    A published rigid-body vehicle: its bodies on their suspensions and its tyres.
 
     Attributes
     ----------
-    bodies : tuple of Body
-        Front to rear (mass kg, pitch inertia kg m^2, centre of mass m behind the front axle).
-    hinges : tuple of float
-        Hinge offsets (m behind the front axle).
-    axle_body, offsets : tuple
-        Body of each axle and its offset (m).
-    stiffness, damping : tuple of float
-        Suspension ``k`` (N/m) and ``c`` (N s/m) per axle.
-    wheel_mass : tuple of float
-        Axle (unsprung) mass per axle (kg).
+    model : RigidVehicle
+        Bodies, hinges and per-axle suspensions and unsprung masses (no walking beams).
     tyre_stiffness, tyre_damping : tuple of float
         Tyre ``k_t`` (N/m) and ``c_t`` (N s/m) per axle (used with tyres).
 
     """
 
-    bodies: Tuple[Body, ...]
-    hinges: Tuple[float, ...]
-    axle_body: Tuple[int, ...]
-    offsets: Tuple[float, ...]
-    stiffness: Tuple[float, ...]
-    damping: Tuple[float, ...]
-    wheel_mass: Tuple[float, ...]
+    model: RigidVehicle
     tyre_stiffness: Tuple[float, ...]
     tyre_damping: Tuple[float, ...]
 
     def vehicle(self) -> RigidVehicle:
         """Return the rigid-body model: the bodies on their suspensions."""
-        return RigidVehicle(bodies=self.bodies, hinges=self.hinges, axle_body=self.axle_body,
-                            offsets=self.offsets, stiffness=self.stiffness,
-                            damping=self.damping, wheel_mass=self.wheel_mass)
+        return self.model
 
     def axles(self, tyres: bool = False,
               beams: Sequence[WalkingBeam] = ()) -> Tuple[AxleConfig, ...]:
@@ -75,13 +59,14 @@ class RigidPreset:
         linear in g: it is computed with g = 1).  With walking ``beams`` the loads are those
         of the preset on them.
         """
-        loads = replace(self.vehicle(), beams=tuple(beams)).static_axle_loads(1.0)
+        m = self.model
+        loads = replace(m, beams=tuple(beams)).static_axle_loads(1.0)
         return tuple(AxleConfig(offset=x, body_mass=w - mw, wheel_mass=mw,
                                 stiffness=k, damping=c,
                                 tyre_stiffness=kt if tyres else 0.0,
                                 tyre_damping=ct if tyres else 0.0)
                      for x, w, mw, k, c, kt, ct in zip(
-                         self.offsets, loads, self.wheel_mass, self.stiffness, self.damping,
+                         m.offsets, loads, m.wheel_mass, m.stiffness, m.damping,
                          self.tyre_stiffness, self.tyre_damping))
 
 
@@ -90,14 +75,15 @@ _TRAILER_CG = _HINGE + 6.15
 
 #: FHWA class 9 (2S3) tractor-semitrailer (module docstring; VBI-2D example ``Vehicle_2A3``).
 CLASS9 = RigidPreset(
-    bodies=(Body(mass=4500.0, inertia=4604.0, x_cg=0.5),
-            Body(mass=31450.0, inertia=16302.0, x_cg=_TRAILER_CG)),
-    hinges=(_HINGE,),
-    axle_body=(0, 0, 1, 1, 1),
-    offsets=(0.0, 0.5 + 2.5, _TRAILER_CG + 1.8, _TRAILER_CG + 2.9, _TRAILER_CG + 4.0),
-    stiffness=(400e3, 1000e3, 750e3, 750e3, 750e3),
-    damping=(1e3, 1e3, 1e3, 1e3, 1e3),
-    wheel_mass=(700.0, 1100.0, 750.0, 750.0, 750.0),
+    model=RigidVehicle(
+        bodies=(Body(mass=4500.0, inertia=4604.0, x_cg=0.5),
+                Body(mass=31450.0, inertia=16302.0, x_cg=_TRAILER_CG)),
+        hinges=(_HINGE,),
+        axle_body=(0, 0, 1, 1, 1),
+        offsets=(0.0, 0.5 + 2.5, _TRAILER_CG + 1.8, _TRAILER_CG + 2.9, _TRAILER_CG + 4.0),
+        stiffness=(400e3, 1000e3, 750e3, 750e3, 750e3),
+        damping=(1e3, 1e3, 1e3, 1e3, 1e3),
+        wheel_mass=(700.0, 1100.0, 750.0, 750.0, 750.0)),
     tyre_stiffness=(1750e3, 3500e3, 3500e3, 3500e3, 3500e3),
     tyre_damping=(1e4, 1e4, 1e4, 1e4, 1e4),
 )

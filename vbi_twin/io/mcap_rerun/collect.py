@@ -67,9 +67,14 @@ def _shape_from_xyz(s: Session, name: str, t: float, xyz: np.ndarray) -> None:
     if not len(xyz):
         return
     w = xyz[:, 2] if np.any(xyz[:, 2]) or not np.any(xyz[:, 1]) else xyz[:, 1]
+    _add_shape(s, name, t, xyz[:, 0], w)
+
+
+def _add_shape(s: Session, name: str, t: float, x: np.ndarray, w: np.ndarray) -> None:
+    """Append one shape (positions ``x`` m, deflections ``w`` m) at ``t`` to ``name``'s."""
     ts, xs, ws = s.shapes.setdefault(name, ([], [], []))
     ts.append(t)
-    xs.append(xyz[:, 0])
+    xs.append(x)
     ws.append(w)
 
 
@@ -90,10 +95,7 @@ def _on_shape_array(s: Session, msg: Any, t: float, arg: Optional[str]) -> None:
     if data.size < 2 or data.size % 2:
         return
     n = data.size // 2
-    ts, xs, ws = s.shapes.setdefault(arg or 'deck', ([], [], []))
-    ts.append(t)
-    xs.append(data[:n])
-    ws.append(data[n:])
+    _add_shape(s, arg or 'deck', t, data[:n], data[n:])
 
 
 def _on_midspan_js(s: Session, msg: Any, t: float, arg: Optional[str]) -> None:
@@ -112,20 +114,21 @@ def _on_contact_js(s: Session, msg: Any, t: float, arg: Optional[str]) -> None:
         fs.append(float(full))
 
 
-def _on_sensors_js(s: Session, msg: Any, t: float, arg: Optional[str]) -> None:
+def _add_positions(series: dict, msg: Any, t: float) -> None:
+    """Append each named position of a JointState at ``t`` to its ``(times, values)``."""
     _check_joint_state(msg, effort=False)
     for n, v in zip(msg.name, msg.position):
-        ts, vs = s.sensors.setdefault(n, ([], []))
+        ts, vs = series.setdefault(n, ([], []))
         ts.append(t)
         vs.append(float(v))
+
+
+def _on_sensors_js(s: Session, msg: Any, t: float, arg: Optional[str]) -> None:
+    _add_positions(s.sensors, msg, t)
 
 
 def _on_measured_js(s: Session, msg: Any, t: float, arg: Optional[str]) -> None:
-    _check_joint_state(msg, effort=False)
-    for n, v in zip(msg.name, msg.position):
-        ts, vs = s.measured.setdefault(n, ([], []))
-        ts.append(t)
-        vs.append(float(v))
+    _add_positions(s.measured, msg, t)
 
 
 def _on_estimate(s: Session, msg: Any, t: float, arg: Optional[str]) -> None:
