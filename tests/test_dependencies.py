@@ -20,7 +20,10 @@ IMPLIED = {'rclpy.lifecycle': 'lifecycle_msgs'}
 def _imported_ros_packages():
     found = set()
     for path in (ROOT / 'vbi_twin').rglob('*.py'):
-        for node in ast.walk(ast.parse(path.read_text())):
+        source = path.read_text()
+        if not any(word in source for word in ('rclpy', *ROS_SUFFIXES)):
+            continue                # names no ROS package: nothing to parse
+        for node in ast.walk(ast.parse(source)):
             names = []
             if isinstance(node, ast.Import):
                 names = [a.name for a in node.names]

@@ -21,10 +21,12 @@ from vbi_twin.io.mcap_rerun import mcap_to_rrd, RerunTopicSink, topic_role, writ
 from vbi_twin.io.rerun_sink import RerunSink
 from vbi_twin.io.resimulate import CONFIG_KEY
 
-SETS = {'deck.n_elements': 10, 'slab.n_elements': 4, 'solver.free_vibration': 0.2,
+#: A short corridor (20 m deck, no run-in, 40 m/s: a run of 1.2 s).
+SETS = {'deck.span': 20.0, 'deck.n_elements': 10, 'slab.n_elements': 4,
+        'vehicles.0.start_gap': 0.0, 'vehicles.0.speed': 40.0, 'solver.free_vibration': 0.2,
         'soil1.settlement': 0.03, 'soil1.void_length': 1.0}
 #: (t s, slab1 contact m): a piecewise constant history as the bridge publishes it
-SAMPLES = [(0.0, 5.0), (0.4, 5.0), (0.401, 4.25), (0.9, 4.25), (0.901, 5.0), (1.5, 5.0)]
+SAMPLES = [(0.0, 5.0), (0.3, 5.0), (0.301, 4.25), (0.7, 4.25), (0.701, 5.0), (1.1, 5.0)]
 
 
 def _msg(t, c):

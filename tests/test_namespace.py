@@ -210,7 +210,7 @@ def test_to_rrd_reads_a_namespaced_recording(tmp_path):
     from vbi_twin.io.resimulate import write_twin_session
     cfg = with_overrides(VbiConfig(), {'deck.n_elements': 6, 'slab.n_elements': 2,
                                        'solver.free_vibration': 0.0,
-                                       'solver.duration': 0.8})
+                                       'solver.duration': 0.4})
     model = build_model(cfg)
     plain = tmp_path / 'plain.mcap'
     write_twin_session(plain, model, simulate(cfg, model, snapshot_every=1))

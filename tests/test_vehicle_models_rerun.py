@@ -12,7 +12,8 @@ from vbi_twin.core.simulate import simulate
 from vbi_twin.io.rerun_sink import view_result
 from vbi_twin.io.rerun_sink.bodies import CLEARANCE, view_amplitude
 
-OVERRIDES = {'deck.n_elements': 10, 'slab.n_elements': 4, 'solver.free_vibration': 0.2,
+OVERRIDES = {'deck.span': 20.0, 'deck.n_elements': 10, 'slab.n_elements': 4,
+             'vehicles.0.start_gap': 0.0, 'vehicles.0.speed': 40.0, 'solver.free_vibration': 0.2,
              'profile.kind': 'bump', 'profile.height': 0.02, 'profile.length': 1.0,
              'profile.position': 2.0}
 
