@@ -111,9 +111,13 @@ def test_config_modes_validate_commands():
     assert code == 0 and data['ok'] and len(data['cases']) >= 20
 
 
+#: A coarse, short case study for the benchmark's three cases.
+COARSE = ('--set', 'solver.free_vibration=0.2', '--set', 'deck.n_elements=10',
+          '--set', 'slab.n_elements=4')
+
+
 def test_bench_reports_the_distressed_cases():
-    code, out, _ = run_cli('bench', '--repeat', '1', '--json', '--set',
-                           'solver.free_vibration=0.2')
+    code, out, _ = run_cli('bench', '--repeat', '1', '--json', *COARSE)
     assert code == 0
     data = json.loads(out)
     cases = data['cases']
@@ -128,5 +132,5 @@ def test_bench_reports_the_distressed_cases():
     assert cases['tensionless, lift-off']['refactorizations'] > 0   # the contact changes
     assert cases['settled 50 mm, linear']['impact_factor'] != cases['configuration'][
         'impact_factor']
-    code, out, _ = run_cli('bench', '--repeat', '1', '--set', 'solver.free_vibration=0.2')
+    code, out, _ = run_cli('bench', '--repeat', '1', *COARSE)
     assert code == 0 and 'refactorizations' in out and 'load average' in out

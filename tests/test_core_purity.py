@@ -73,7 +73,10 @@ def test_core_sources_import_nothing_forbidden():
     assert files, 'no Python files under ' + str(CORE)
     offenders = []
     for path in files:
-        for line, name in forbidden_imports(path.read_text(encoding='utf-8'), str(path)):
+        source = path.read_text(encoding='utf-8')
+        if not any(name in source for name in FORBIDDEN):
+            continue                # names no forbidden module: nothing to parse
+        for line, name in forbidden_imports(source, str(path)):
             offenders.append('{}:{}: imports {}'.format(path.relative_to(ROOT), line, name))
     assert not offenders, 'vbi_twin/core must stay pure:\n' + '\n'.join(offenders)
 
