@@ -253,3 +253,19 @@ def test_csv_round_trip(tmp_path):
     assert back[0] == {'a': 1, 'b': 0.1 + 0.2, 'c': True, 'd': 'x,y'}
     assert math.isnan(back[1]['b']) and back[1]['c'] == ''
     assert Path(p).read_text().splitlines()[0] == 'a,b,c,d'
+
+
+@pytest.mark.parametrize('study_name, value', [('soil-modulus', 1e7), ('settlement', 0.01)])
+def test_history_speed_defaults_to_the_base_vehicle_and_refuses_a_non_positive_one(study_name,
+                                                                                   value):
+    base = with_overrides(VbiConfig(), {'vehicles.0.speed': 25.0})
+    keys = dict(speeds_kmh=(60.0,), values=(value,), mappings=False, voids=(0.0,),
+                slab_lengths=(6.0,))
+    plan = study.plan_study(study_name, base, **keys)
+    assert plan.history_speed_kmh == pytest.approx(90.0, abs=1e-9)      # 25 m/s
+    given = study.plan_study(study_name, base, history_speed_kmh=45.0, **keys)
+    assert given.history_speed_kmh == 45.0
+    assert any(c.history and c.speed_kmh == 45.0 for c in given.cases)
+    for bad in (0.0, -10.0):
+        with pytest.raises(ConfigError, match='--history-speed'):
+            study.plan_study(study_name, base, history_speed_kmh=bad, **keys)
