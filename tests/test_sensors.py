@@ -28,6 +28,9 @@ ALL = SensorsConfig((
     Sensor('s2_d', 'slab2', 3.0, 'displacement'),
 ))
 
+#: A coarser mesh and a shorter free vibration than the case study's (every sensor off a node).
+COARSE = {'deck.n_elements': 10, 'slab.n_elements': 4, 'solver.free_vibration': 0.2}
+
 #: A washed-out abutment end on stiff soil: tensionless slabs lift off and land.
 LIFTING = {'soil.modulus': 1e9, 'soil.void_length': 3.0, 'soil.tensionless': True}
 
@@ -41,7 +44,7 @@ def _cfg(**over):
 @pytest.mark.parametrize('variant', ['linear', 'tensionless', 'tyres'])
 def test_recorded_sensors_equal_the_rows_on_the_snapshot_states(coupling, variant):
     """Result.sensors (probes of the time loop, Newmark rates) = r @ (u, v, a) of every step."""
-    over = {'solver.coupling': coupling}
+    over = {'solver.coupling': coupling, **COARSE}
     if variant == 'tensionless':
         over.update(LIFTING)
     if variant == 'tyres':
