@@ -19,9 +19,11 @@ namespace      type            content
 ``axles``      SPHERE          one per axle, coloured by contact force / static load
                                (blue 0, green 1, red 2 and more)
 ``bodies``     CUBE            one per vehicle over its axles; a rigid-body vehicle
-                               one per body, pitched by the body's pitch of the truck
-                               node's ``/vbi/trucks/<name>/state`` (display angle
-                               ``atan(marker_exaggeration tan(pitch))``, rear up +)
+                               (a traffic slot's: as announced on
+                               ``/vbi/traffic/vehicles``) one per body, pitched by the
+                               body's pitch of ``/vbi/trucks/<name>/state`` (display
+                               angle ``atan(marker_exaggeration tan(pitch))``, rear up
+                               +) (:mod:`vbi_twin.nodes.marker_vehicles`)
 ``text``       TEXT            the exaggeration and the running 1+IM
 =============  ==============  ====================================================
 
@@ -32,15 +34,18 @@ run lags the drawn step by the monitor's delay.
 
 from __future__ import annotations
 
+import json
+import re
 from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 from geometry_msgs.msg import Point
-from std_msgs.msg import ColorRGBA, Float64
+from std_msgs.msg import ColorRGBA, Float64, String
 from visualization_msgs.msg import Marker, MarkerArray
 
 from vbi_twin import topics as tp
 from vbi_twin.nodes import messages as m
+from vbi_twin.nodes.marker_vehicles import AXLE_D, axle_bodies, BODY_H, VehicleBoxes
 from vbi_twin.nodes.params import number, Setting
 
 #: The bridge node's settings of the markers.
@@ -51,11 +56,10 @@ MARKER_SETTINGS = (
             number(0.0, 1000.0)),
 )
 
+_SLOT = re.compile(r'^slot\d+$')
 _COLOURS = {'deck': (0.12, 0.47, 0.71), 'slab1': (1.0, 0.5, 0.05), 'slab2': (0.17, 0.63, 0.17),
             'supports': (0.3, 0.3, 0.3), 'joints': (0.6, 0.0, 0.6), 'ground': (0.55, 0.39, 0.24),
             'voids': (0.9, 0.31, 0.08), 'bodies': (0.5, 0.5, 0.55), 'text': (0.1, 0.1, 0.1)}
-#: Display size of the vehicles (m): axle sphere diameter, body height and overhang.
-AXLE_D, BODY_H, BODY_OVERHANG = 1.0, 2.5, 1.0
 
 
 def force_colour(ratio: float) -> Tuple[float, float, float]:
@@ -102,11 +106,8 @@ class MarkerScene:
                  exaggeration: float,
                  axle_bodies: Optional[Dict[int, Sequence[int]]] = None) -> None:
         self.shapes = shapes
-        self.vehicle, self.names = np.asarray(vehicle, dtype=np.int64), list(names)
-        self.axle_bodies = {v: np.asarray(b, dtype=np.int64)
-                            for v, b in (axle_bodies or {}).items()}
-        #: (vehicle index, body) -> last pitch received (rad, rear up +)
-        self.pitch: Dict[Tuple[int, int], float] = {}
+        self.names = list(names)
+        self.vehicles = VehicleBoxes(vehicle, names, axle_bodies)
         self.loads = np.asarray(loads, dtype=float)
         self.f = float(exaggeration)
         held = [x[dof < 0] for x, dof, _ in shapes.values()]
@@ -177,27 +178,19 @@ class MarkerScene:
             mk = add('axles', Marker.SPHERE, force_colour(f / self.loads[j]),
                      (AXLE_D, AXLE_D, AXLE_D), j)
             mk.pose.position = Point(x=float(x), z=float(road[j]) + AXLE_D / 2)
-        n = len(self.names)
-        for v, name in enumerate(self.names):
-            sel = np.flatnonzero(self.vehicle == v)
-            if not sel.size:
-                continue
-            of = self.axle_bodies.get(v)
-            groups = ([(0, sel)] if of is None or of.size != sel.size
-                      else [(int(b), sel[of == b]) for b in np.unique(of)])
-            for b, rows in groups:
-                lo = float(xs[rows].min()) - BODY_OVERHANG
-                hi = float(xs[rows].max()) + BODY_OVERHANG
-                mk = add('bodies', Marker.CUBE, _COLOURS['bodies'], (hi - lo, 2.0, BODY_H),
-                         v + n * b)
-                mk.pose.position = Point(x=(lo + hi) / 2,
-                                         z=float(road[rows].mean()) + AXLE_D + BODY_H / 2)
-                pitch = self.pitch.get((v, b))
-                if pitch is not None and np.isfinite(pitch):
-                    # rear up + (travel along +x): the front dips, a rotation +angle about +y
-                    half = 0.5 * float(np.arctan(self.f * np.tan(pitch)))
-                    mk.pose.orientation.y, mk.pose.orientation.w = np.sin(half), np.cos(half)
-                mk.text = name if of is None else f'{name}/body{b}'
+        boxes, gone = self.vehicles.boxes(np.asarray(xs, dtype=float), road)
+        for bx in boxes:
+            mk = add('bodies', Marker.CUBE, _COLOURS['bodies'], (bx.hi - bx.lo, 2.0, BODY_H),
+                     bx.idx)
+            mk.pose.position = Point(x=(bx.lo + bx.hi) / 2, z=bx.z)
+            if bx.pitch is not None and np.isfinite(bx.pitch):
+                # rear up + (travel along +x): the front dips, a rotation +angle about +y
+                half = 0.5 * float(np.arctan(self.f * np.tan(bx.pitch)))
+                mk.pose.orientation.y, mk.pose.orientation.w = np.sin(half), np.cos(half)
+            mk.text = bx.text
+        for idx in gone:
+            out.append(Marker(ns='bodies', id=idx, action=Marker.DELETE))
+            out[-1].header.frame_id, out[-1].header.stamp = tp.FRAME, stamp
         mk = add('text', Marker.TEXT_VIEW_FACING, _COLOURS['text'], (0, 0, 1.0))
         mk.pose.position = Point(x=self.mid, z=BODY_H + 4.0)
         imp = 'n/a' if impact is None or not np.isfinite(impact) else f'{impact:.3f}'
@@ -206,14 +199,7 @@ class MarkerScene:
 
     def take_state(self, v: int, names: Sequence[str], positions: Sequence[float]) -> None:
         """Keep the body pitches of vehicle ``v`` from its state (``<name>/body<b>/pitch``)."""
-        for joint, value in zip(names, positions):
-            head, _, tail = joint.rpartition('/')
-            if tail == 'pitch' and head.rsplit('/', 1)[-1].startswith('body'):
-                try:
-                    b = int(head.rsplit('/', 1)[-1][4:])
-                except ValueError:
-                    continue
-                self.pitch[(v, b)] = float(value)
+        self.vehicles.take_state(v, names, positions)
 
 
 def _xw(xw: List[Tuple[float, float]]) -> Tuple[np.ndarray, np.ndarray]:
@@ -245,6 +231,12 @@ class MarkerOutputs:
         self.pub = node.create_publisher(MarkerArray, tp.MARKERS, m.SLOW_QOS)
         node.create_subscription(Float64, tp.IMPACT, self._on_impact, m.SLOW_QOS)
         self.node, self._reading_states = node, False
+        self._states: set = set()
+        names = scene.names
+        if names and all(_SLOT.match(n) for n in names):
+            # a traffic stream on slots: the bodies of each slot's vehicle as it enters
+            node.create_subscription(String, tp.TRAFFIC_VEHICLES, self._on_vehicle,
+                                     m.STEP_QOS)
 
     @classmethod
     def of_node(cls, node: Any, model: Any, settings: Dict[str, Any],
@@ -257,20 +249,37 @@ class MarkerOutputs:
         from vbi_twin.io.rerun_sink.ground import Ground
         ground = Ground.from_config(model.config)
         fleet = model.fleet
-        bodies = _axle_bodies(model)
+        bodies = axle_bodies(model)
         scene = MarkerScene(shapes, ground, fleet.vehicle, fleet.names, fleet.static_loads,
                             settings['marker_exaggeration'], bodies)
         return cls(node, scene, model.dt, rate)
 
     def _read_states(self) -> None:
         """Subscribe to the rigid-body vehicles' states (their pitches), once drawn."""
-        from sensor_msgs.msg import JointState
         self._reading_states = True
+        for v in list(self.scene.vehicles.axle_bodies):
+            self._read_state(v)
+
+    def _read_state(self, v: int) -> None:
+        """Subscribe to the state of vehicle ``v`` (once)."""
+        from sensor_msgs.msg import JointState
+        if v in self._states:
+            return
+        self._states.add(v)
         scene = self.scene
-        for v in scene.axle_bodies:
-            self.node.create_subscription(
-                JointState, tp.truck_state_topic(scene.names[v]),
-                lambda msg, v=v: scene.take_state(v, msg.name, msg.position), m.SLOW_QOS)
+        self.node.create_subscription(
+            JointState, tp.truck_state_topic(scene.names[v]),
+            lambda msg, v=v: scene.take_state(v, msg.name, msg.position), m.SLOW_QOS)
+
+    def _on_vehicle(self, msg: String) -> None:
+        """Take a slot's new vehicle: its bodies (a malformed announcement is not drawn)."""
+        try:
+            doc = json.loads(msg.data)
+        except ValueError:
+            return
+        v = self.scene.vehicles.take_admission(doc)
+        if v is not None and self._reading_states:
+            self._read_state(v)
 
     def _on_impact(self, msg: Float64) -> None:
         self.impact = float(msg.data)
@@ -285,16 +294,3 @@ class MarkerOutputs:
             if (k0 + i) % self.every == 0:
                 self.pub.publish(self.scene.markers(k0 + i, self.dt, us[i], xs[i], fs[i],
                                                     self.impact))
-
-
-def _axle_bodies(model: Any) -> Dict[int, Sequence[int]]:
-    """Vehicle index -> the body of each of its axles, for the rigid-body vehicles."""
-    from vbi_twin.core import vehicle_models
-    from vbi_twin.core.vehicles import vehicle_axles
-    out: Dict[int, Sequence[int]] = {}
-    tyres = bool(model.config.solver.tyres)
-    for v, cfg in enumerate(model.config.vehicles):
-        rigid = vehicle_models.of_vehicle(cfg, vehicle_axles(cfg, tyres))
-        if rigid is not None:
-            out[v] = tuple(rigid.axle_body)
-    return out

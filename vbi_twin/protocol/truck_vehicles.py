@@ -53,6 +53,32 @@ class Admission:
     direction: int
     #: The vehicle's model (``sprung_mass``, ``rigid_truck``, ``tractor_semitrailer``, ...).
     model: str = 'sprung_mass'
+    #: A rigid-body vehicle's body of each axle, front to rear (empty: per-axle model).
+    axle_bodies: Tuple[int, ...] = ()
+    #: Centre of mass of each body (m behind the front axle; empty: per-axle model).
+    body_x_cg: Tuple[float, ...] = ()
+    #: Hinge joining body ``i`` to body ``i + 1`` (m behind the front axle).
+    hinges: Tuple[float, ...] = ()
+
+
+#: ``(axle_bodies, body_x_cg, hinges)`` of :func:`body_layout`.
+Layout = Tuple[Tuple[int, ...], Tuple[float, ...], Tuple[float, ...]]
+
+
+def body_layout(vehicle: Any, tyres: bool) -> Layout:
+    """
+    ``(axle_bodies, body_x_cg, hinges)`` of a vehicle's rigid-body model (empty: per-axle).
+
+    What a viewer needs to draw the bodies of a traffic slot's vehicle, announced with it.
+    """
+    from vbi_twin.core.vehicle_models import of_vehicle
+    from vbi_twin.core.vehicles import vehicle_axles
+    rigid = of_vehicle(vehicle, vehicle_axles(vehicle, tyres))
+    if rigid is None:
+        return (), (), ()
+    return (tuple(int(b) for b in rigid.axle_body),
+            tuple(float(b.x_cg) for b in rigid.bodies),
+            tuple(float(h) for h in rigid.hinges))
 
 
 def segment_ends(cuts: Sequence[int], rows: int) -> List[int]:
@@ -179,7 +205,8 @@ class SlotVehicles:
         self.vehicle = np.asarray(fleet.vehicle, dtype=np.int64)
         self.n_vehicles = len(fleet.names)
         self.static_loads = None
-        self.wheels = WheelWatch(bool(model.config.solver.tyres))
+        self.tyres = bool(model.config.solver.tyres)
+        self.wheels = WheelWatch(self.tyres)
 
     def boundary(self, e: int) -> Tuple[List[Admission], np.ndarray]:
         """Admissions and departures at boundary ``e``; the admitted vehicles' slot axles."""
@@ -188,7 +215,8 @@ class SlotVehicles:
         for occ, a in self.slots.boundary(e):
             v = a.vehicle
             out.append(Admission(occ.since, occ.slot, occ.name, occ.loads, a.t_on, a.t_off,
-                                 v.speed, v.direction, str(v.model)))
+                                 v.speed, v.direction, str(v.model),
+                                 *body_layout(v, self.tyres)))
             idx.append(table.axle_index(occ.slot, len(occ.loads)))
         return out, (np.concatenate(idx) if idx else np.zeros(0, dtype=np.int64))
 

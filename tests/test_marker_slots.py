@@ -1,0 +1,146 @@
+"""
+Rigid-body vehicles of a traffic stream on the wire and in ``/vbi/markers``, in memory.
+
+A slot's vehicle changes over the run: the truck node announces each one on
+``/vbi/traffic/vehicles`` with its body of each axle (``axle_bodies``, empty for a sprung
+vehicle), and the markers draw the slot body by body, pitched by the slot's state topic, until
+the next vehicle.  References: the vehicle's rigid-body model
+(:func:`vbi_twin.core.vehicle_models.of_vehicle`) and the positions fed in.
+"""
+
+import dataclasses
+import json
+from typing import Any
+
+import numpy as np
+import pytest
+
+from vbi_twin import topics as tp
+from vbi_twin.core.slots import PARK, SlotFleet, SlotTable
+from vbi_twin.core.traffic import record_to_vehicle
+from vbi_twin.core.vehicle_models import of_vehicle
+from vbi_twin.core.vehicles import vehicle_axles
+from vbi_twin.protocol.truck_vehicles import SlotVehicles
+
+from tests.test_traffic_vehicle_model import RECORDS
+
+FACTOR = 300.0
+SETTINGS = {'marker_rate': 25.0, 'marker_exaggeration': FACTOR}
+
+
+def _announcements(vehicles, K=20):
+    from tests.test_protocol_truck import slot_model
+    model = slot_model(K, n_slots=2, max_axles=5, duration=2.0)
+    slots = SlotFleet(model, SlotTable(2, 5), iter(vehicles), block_steps=K)
+    side = SlotVehicles(model, slots)
+    out = []
+    for e in range(0, model.n_steps, K):
+        out += side.boundary(e)[0]
+    return out
+
+
+def test_the_announcement_carries_the_body_of_each_axle():
+    """A WIM-built tractor-semitrailer: the map of its model; a sprung vehicle: none."""
+    rigid = record_to_vehicle(dataclasses.replace(RECORDS[7], time_s=0.1, name='r'),
+                              gravity=9.81, model='rigid')
+    sprung = record_to_vehicle(dataclasses.replace(RECORDS[7], time_s=0.2, name='s'),
+                               gravity=9.81)
+    got = {a.vehicle: json.loads(json.dumps(a.__dict__)) for a in _announcements([rigid,
+                                                                                  sprung])}
+    model = of_vehicle(rigid, vehicle_axles(rigid, False))
+    assert got['r']['axle_bodies'] == list(model.axle_body) == [0, 0, 0, 1, 1]
+    assert got['r']['body_x_cg'] == pytest.approx([b.x_cg for b in model.bodies], abs=1e-12)
+    assert got['r']['hinges'] == pytest.approx(list(model.hinges), abs=1e-12)
+    assert got['s']['axle_bodies'] == [] and got['s']['body_x_cg'] == []
+    assert got['s']['model'] == 'sprung_mass'
+
+
+class _Pub:
+    def __init__(self, readers: int) -> None:
+        self.sent, self.readers = [], readers
+
+    def publish(self, msg: Any) -> None:
+        self.sent.append(msg)
+
+    def get_subscription_count(self) -> int:
+        return self.readers
+
+
+class _Node:
+    def __init__(self) -> None:
+        self.pubs, self.subs = {}, {}
+
+    def create_publisher(self, _type: Any, topic: str, _qos: Any) -> _Pub:
+        return self.pubs.setdefault(topic, _Pub(1 if topic == tp.MARKERS else 0))
+
+    def create_subscription(self, _type: Any, topic: str, callback: Any, _qos: Any) -> None:
+        self.subs[topic] = callback
+
+
+def _scene_outputs():
+    pytest.importorskip('visualization_msgs')
+    from vbi_twin.nodes.bridge_markers import MarkerOutputs, MarkerScene
+    x = np.linspace(0.0, 30.0, 7)
+    shapes = {'deck': (x, np.array([-1, 0, 1, 2, 3, 4, -1]), np.zeros(7))}
+    vehicle = np.repeat([0, 1], 5)
+    scene = MarkerScene(shapes, None, vehicle, ['slot00', 'slot01'], np.full(10, 5e4), FACTOR)
+    node = _Node()
+    return node, MarkerOutputs(node, scene, 0.001, 25.0)
+
+
+def _bodies(arr):
+    return [mk for mk in arr.markers if mk.ns == 'bodies']
+
+
+def test_markers_draw_a_slot_vehicle_body_by_body_until_the_next_one():
+    from std_msgs.msg import String
+    node, out = _scene_outputs()
+    assert tp.TRAFFIC_VEHICLES in node.subs
+    xs = np.full(10, PARK)
+    xs[:5] = [20.0, 16.3, 15.0, 5.4, 4.2]        # slot00: a 3S2 travelling along +x
+    us, fs = np.zeros((1, 5)), np.full((1, 10), 5e4)
+    out.publish(0, us, xs[None], fs)
+    # before any announcement: one box over the slot's axles on the road, none for slot01
+    box, = _bodies(node.pubs[tp.MARKERS].sent[-1])
+    assert box.text == 'slot00' and box.action == box.ADD
+    assert box.scale.x == pytest.approx(20.0 - 4.2 + 2.0)
+    ann = {'step': 0, 'slot': 0, 'vehicle': 'c9', 'loads_N': [5e4] * 5,
+           'axle_bodies': [0, 0, 1, 1, 1]}
+    node.subs[tp.TRAFFIC_VEHICLES](String(data=json.dumps(ann)))
+    state = tp.truck_state_topic('slot00')
+    assert state in node.subs                    # the slot's state is read for its pitches
+    pitch = (3e-4, -6e-4)
+    node.subs[state](type('S', (), {'name': ['slot00/body0/bounce', 'slot00/body0/pitch',
+                                             'slot00/body1/bounce', 'slot00/body1/pitch'],
+                                    'position': [0.0, pitch[0], 0.0, pitch[1]]})())
+    out.publish(40, us, xs[None], fs)
+    tractor, trailer = _bodies(node.pubs[tp.MARKERS].sent[-1])
+    assert (tractor.text, trailer.text) == ('slot00/body0', 'slot00/body1')
+    assert tractor.pose.position.x == pytest.approx((20.0 + 16.3) / 2)
+    assert trailer.pose.position.x == pytest.approx((15.0 + 4.2) / 2)
+    assert trailer.scale.x == pytest.approx(15.0 - 4.2 + 2.0)
+    for mk, p in zip((tractor, trailer), pitch):
+        q = mk.pose.orientation
+        assert 2.0 * np.arctan2(q.y, q.w) == pytest.approx(np.arctan(FACTOR * np.tan(p)),
+                                                           rel=1e-12)
+    # the next vehicle of the slot is a sprung one (an announcement without the map)
+    ann = {'step': 80, 'slot': 0, 'vehicle': 'c5', 'loads_N': [3e4, 6e4]}
+    node.subs[tp.TRAFFIC_VEHICLES](String(data=json.dumps(ann)))
+    xs[2:5] = PARK
+    out.publish(80, us, xs[None], fs)
+    box, gone = _bodies(node.pubs[tp.MARKERS].sent[-1])
+    assert box.text == 'slot00' and box.pose.orientation.w == 1.0
+    assert box.scale.x == pytest.approx(20.0 - 16.3 + 2.0)
+    assert gone.action == gone.DELETE and gone.id == trailer.id
+
+
+def test_malformed_announcements_are_not_drawn():
+    """A bad announcement leaves the slot as it was drawn (the monitor counts it)."""
+    from std_msgs.msg import String
+    node, out = _scene_outputs()
+    boxes = out.scene.vehicles
+    for data in ('not json', '[1, 2]', '{"slot": 7, "axle_bodies": [0, 1]}',
+                 '{"slot": 0, "axle_bodies": [0, -1]}', '{"slot": 0, "axle_bodies": "ab"}',
+                 '{"slot": 1, "axle_bodies": [0, 0, 0, 1, 1, 1]}'):
+        node.subs[tp.TRAFFIC_VEHICLES](String(data=data))
+    assert boxes.axle_bodies == {}
