@@ -1,11 +1,12 @@
 """
-Rigid-body vehicles of a traffic stream on the wire and in ``/vbi/markers``, in memory.
+Rigid-body vehicles of a traffic stream on the wire, in ``/vbi/markers`` and in rerun, in memory.
 
 A slot's vehicle changes over the run: the truck node announces each one on
 ``/vbi/traffic/vehicles`` with its body of each axle (``axle_bodies``, empty for a sprung
 vehicle), and the markers draw the slot body by body, pitched by the slot's state topic, until
-the next vehicle.  References: the vehicle's rigid-body model
-(:func:`vbi_twin.core.vehicle_models.of_vehicle`) and the positions fed in.
+the next vehicle; ``vbi-twin to-rrd`` draws the recorded slot's outlines the same way.
+References: the vehicle's rigid-body model (:func:`vbi_twin.core.vehicle_models.of_vehicle`),
+the in-process outlines of the same vehicle configured, the positions and pitches fed in.
 """
 
 import dataclasses
@@ -144,3 +145,114 @@ def test_malformed_announcements_are_not_drawn():
                  '{"slot": 1, "axle_bodies": [0, 0, 0, 1, 1, 1]}'):
         node.subs[tp.TRAFFIC_VEHICLES](String(data=data))
     assert boxes.axle_bodies == {}
+
+
+def _fake_sink(exaggeration=100.0):
+    from types import SimpleNamespace
+    return SimpleNamespace(layout=None, w_ref=0.005, exaggeration=exaggeration,
+                           display=lambda x, w: np.column_stack([x, -exaggeration * w]))
+
+
+@pytest.mark.parametrize('direction', [1, -1])
+def test_rerun_outlines_of_a_slot_vehicle_are_those_of_the_same_vehicle_configured(direction):
+    """
+    Announcement + the slot state's body joints: the outlines of the in-process output.
+
+    The configured path reads bounce and pitch from the per-axle body rows through the
+    vehicle's readout; the slot path takes the body joints the truck node publishes
+    (:class:`~vbi_twin.protocol.truck_states.StateReadout`) and the announced map.
+    """
+    from types import SimpleNamespace
+    from vbi_twin.core.config import VbiConfig
+    from vbi_twin.core.vehicles import build_fleet
+    from vbi_twin.io.rerun_sink.bodies import (announced_outlines, vehicle_bodies,
+                                               vehicle_outlines, view_amplitude)
+    from vbi_twin.protocol.truck_states import StateReadout
+    from vbi_twin.protocol.truck_vehicles import Admission, BodyState, body_layout
+    v = dataclasses.replace(record_to_vehicle(RECORDS[8], gravity=9.81, model='rigid'),
+                            name='slot01', direction=direction)
+    fleet = build_fleet([v], 100.0, 9.81, False)
+    cfg = dataclasses.replace(VbiConfig(), vehicles=(v,))
+    vb, = vehicle_bodies(SimpleNamespace(config=cfg, fleet=fleet))
+    model = of_vehicle(v, vehicle_axles(v, False))
+    rng = np.random.default_rng(3)
+    q = rng.normal(scale=[0.01, 0.002, 0.003])             # bounce, pitch, trailer pitch
+    n = model.n_axles
+    z = np.zeros((n, 6))
+    z[:, 0] = model.axle_map() @ q
+    rows = np.arange(n)
+    st, = StateReadout([f'slot01/{i}' for i in range(n)]).states(
+        BodyState(7, z, (('slot01', rows, rows, v),)))
+    joints = dict(zip(st.names, st.z[:, 0]))
+    x = 30.0 - direction * np.asarray(model.offsets)
+    ann = Admission(0, 1, 'c9', tuple(fleet.static_loads), 0.0, 1.0, 25.0, direction,
+                    v.model, *body_layout(v, False))
+    doc = json.loads(json.dumps(ann.__dict__))
+    sink = _fake_sink()
+    amp = view_amplitude(sink)
+    got = announced_outlines(sink, 'slot01', doc, x, joints, amp)
+    want = vehicle_outlines(sink, vb, x, z[:, 0], amp)
+    assert len(got) == len(want) == 2
+    for a, b in zip(got, want):
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
+    # a sprung vehicle, or an announcement without the map (older recordings): nothing
+    assert announced_outlines(sink, 'slot01', {'slot': 1, 'step': 0}, x, joints, amp) == []
+
+
+def test_to_rrd_draws_a_recorded_slot_vehicle_with_its_announced_bodies(tmp_path, capsys):
+    """``vbi-twin to-rrd`` of a traffic recording: the slot's bodies, pitched by its state."""
+    from rrd_helpers import read_rrd
+    from vbi_twin import cli
+    from vbi_twin.core.config import VbiConfig
+    from vbi_twin.core.slots import slot_vehicles
+    from vbi_twin.io.config_files import dump_yaml
+    from vbi_twin.io.mcap_rosbag2 import cdr_encoder, Rosbag2McapWriter
+    from vbi_twin.io.resimulate.recorded import CONFIG_KEY
+    from vbi_twin.protocol.truck_vehicles import Admission, body_layout
+    cfg = dataclasses.replace(VbiConfig(), vehicles=slot_vehicles(2, 5))
+    dt = cfg.solver.dt
+    v = record_to_vehicle(RECORDS[8], gravity=9.81, model='rigid')
+    model = of_vehicle(v, vehicle_axles(v, False))
+    ann = Admission(10, 1, 'c9', (5e4,) * 5, 0.0, 1.0, 25.0, 1, v.model,
+                    *body_layout(v, False))
+    js, st = cdr_encoder('sensor_msgs/msg/JointState'), cdr_encoder('std_msgs/msg/String')
+    ids = [f'slot{s:02d}/{i}' for s in range(2) for i in range(5)]
+    state = tp.truck_state_topic('slot01')
+    pitches = []
+    path = tmp_path / 'traffic.mcap'
+    with Rosbag2McapWriter(path, flush_thread=False,
+                           custom_data={CONFIG_KEY: dump_yaml(cfg)}) as w:
+        w.add_topic(tp.AXLES, 'sensor_msgs/msg/JointState')
+        w.add_topic(state, 'sensor_msgs/msg/JointState')
+        w.add_topic(tp.TRAFFIC_VEHICLES, 'std_msgs/msg/String')
+        w.write(tp.TRAFFIC_VEHICLES, st({'data': json.dumps(ann.__dict__)}), 10)
+        for k in range(0, 60, 10):               # before step 10 the slot had no vehicle
+            t = k * dt
+            stamp = {'sec': int(t), 'nanosec': int(round((t - int(t)) * 1e9))}
+            x = np.full(10, PARK)
+            x[5:] = 10.0 + 25.0 * t - np.asarray(model.offsets)
+            w.write(tp.AXLES, js({'header': {'stamp': stamp, 'frame_id': ''}, 'name': ids,
+                                  'position': x.tolist(), 'velocity': [25.0] * 10,
+                                  'effort': [5e4] * 10}), int(t * 1e9) + 1)
+            p = (1e-3 * (1 + k), -2e-3)
+            pitches.append(p)
+            names = [f'slot01/{i}' for i in range(5)] + [
+                f'slot01/body{b}/{c}' for b in range(2) for c in ('bounce', 'pitch')]
+            w.write(state, js({'header': {'stamp': stamp, 'frame_id': ''}, 'name': names,
+                               'position': [0.0] * 5 + [0.0, p[0], 0.0, p[1]],
+                               'velocity': [0.0] * 9, 'effort': [0.0] * 9}),
+                    int(t * 1e9) + 2)
+    out = tmp_path / 'traffic.rrd'
+    assert cli.main(['to-rrd', str(path), str(out), '--json', '--points-rate', '0']) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert info['used'][state] == 'bodies'
+    ent = read_rrd(out)['/shapes/bodies']
+    assert np.allclose(ent['t'], np.arange(10, 60, 10) * dt, atol=1e-9)
+    exag = info['exaggeration']
+    for row, p in zip(ent['LineStrips2D:strips'], pitches[1:]):
+        assert len(row) == 2
+        for b, strip in enumerate(row):
+            (x0, y0), (x1, y1) = np.asarray(strip)[:2]
+            # bottom edge: display y = -exag * (bounce + pitch * (offset - x_cg)), offset
+            # growing toward -x: its slope along x is exag * pitch
+            assert (y1 - y0) / (x1 - x0) == pytest.approx(exag * p[b], rel=1e-4)

@@ -99,13 +99,52 @@ def vehicle_bodies(model: Any) -> List[VehicleBodies]:
             if v.model == 'custom':
                 lo, hi = v.body_fronts[b], v.body_rears[b]
             else:
-                xs = [x for x, ab in zip(body.offsets, body.axle_body) if ab == b]
-                xs += [h for k, h in enumerate(body.hinges) if k in (b - 1, b)] + [bd.x_cg]
-                lo, hi = min(xs) - OVERHANG, max(xs) + OVERHANG
+                lo, hi = body_extent(body.offsets, body.axle_body, body.hinges, b, bd.x_cg)
             outlines.append(BodyOutline(fleet.names[i], lo, hi, bd.x_cg))
         out.append(VehicleBodies(fleet.names[i], np.flatnonzero(fleet.vehicle == i),
                                  np.asarray(body.offsets, dtype=float), int(v.direction),
                                  tuple(outlines), readout))
+    return out
+
+
+def body_extent(offsets: Sequence[float], axle_body: Sequence[int], hinges: Sequence[float],
+                b: int, x_cg: float) -> Tuple[float, float]:
+    """Return the ends (m behind the front axle) of body ``b``: its axles, hinges +- OVERHANG."""
+    xs = [x for x, ab in zip(offsets, axle_body) if ab == b]
+    xs += [h for k, h in enumerate(hinges) if k in (b - 1, b)] + [x_cg]
+    return min(xs) - OVERHANG, max(xs) + OVERHANG
+
+
+def announced_outlines(sink: Any, name: str, doc: Any, x: np.ndarray, joints: Any,
+                       amp: float) -> List[np.ndarray]:
+    """
+    Outlines of a traffic slot's vehicle from its announcement and its state joints.
+
+    ``doc``: the vehicle's ``/vbi/traffic/vehicles`` announcement (``axle_bodies``,
+    ``body_x_cg``, ``hinges``, ``direction``); ``x``: the road positions (m) of its axles,
+    front first; ``joints``: the slot's state joints by name (``<name>/body<b>/bounce`` m,
+    ``.../pitch`` rad).  Empty for a per-axle vehicle or joints missing.
+
+    Raises
+    ------
+    KeyError, TypeError, ValueError
+        On an announcement or joints that do not describe the bodies.
+
+    """
+    of = [int(b) for b in (doc.get('axle_bodies') or ())]
+    if not of:
+        return []
+    x_cg = [float(c) for c in doc['body_x_cg']]
+    hinges = [float(h) for h in doc.get('hinges') or ()]
+    d = int(doc.get('direction', 1))
+    x = np.asarray(x, dtype=float)[:len(of)]
+    offsets = d * (x[0] - x)
+    out = []
+    for b, xc in enumerate(x_cg):
+        lo, hi = body_extent(offsets, of, hinges, b, xc)
+        out.append(outline_points(sink, float(x[0]), d, BodyOutline(name, lo, hi, xc),
+                                  float(joints[f'{name}/body{b}/bounce']),
+                                  float(joints[f'{name}/body{b}/pitch']), amp))
     return out
 
 
