@@ -104,6 +104,24 @@ def test_rigid_slot_vehicles_publish_their_bodies_live(ros_domain_id, tmp_path):
             if f'{slot}/body0/pitch' in names:
                 pitched += abs(msg.position[names.index(f'{slot}/body0/pitch')]) > 0.0
     assert pitched > 10
+    # the announcements carry each vehicle's body of each axle (none for a sprung mass)
+    dec = rec.decoder('/vbi/traffic/vehicles')
+    anns = [json.loads(dec(raw.data).data) for raw in rec.messages(['/vbi/traffic/vehicles'])]
+    assert 'tractor_semitrailer' in [a['model'] for a in anns]
+    for a in anns:
+        of = a['axle_bodies']
+        if a['model'] == 'sprung_mass':
+            assert of == [] and a['body_x_cg'] == []
+            continue
+        assert len(of) == len(a['loads_N']) and of[0] == 0 and of == sorted(of)
+        assert len(a['body_x_cg']) == of[-1] + 1 == len(a['hinges']) + 1
+        assert of[-1] == (a['model'] == 'tractor_semitrailer')
+    # and vbi-twin to-rrd draws the slots' bodies from them
+    from tests.helpers import run_cli
+    code, out, err = run_cli('to-rrd', str(rec.path), str(tmp_path / 'run.rrd'), '--json')
+    assert code == 0, err
+    used = json.loads(out)['used']
+    assert any(used.get(t) == 'bodies' for t in topics), used
 
 
 PUBLISHER = textwrap.dedent('''

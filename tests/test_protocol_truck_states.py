@@ -4,7 +4,8 @@ The state messages of traffic slots: a rigid-body vehicle of a feed publishes it
 A WIM record built as rigid bodies (class 9: tractor and semitrailer) runs through a truck
 node's protocol machine on the slots, in memory; the state of its slot carries the per-axle
 body displacements and each body's bounce and pitch, equal to ``simulate()`` of the same
-vehicle.  With walking beams under the tandems the axle joints stay beside the bodies'.
+vehicle.  With walking beams under the tandems the axle joints stay beside the bodies', and
+each beam's bounce (its pivot) and pitch follow, from the wheel states of ``simulate()``.
 """
 
 from dataclasses import replace
@@ -20,6 +21,7 @@ from vbi_twin.core.simulate import simulate
 from vbi_twin.core.slots import slot_vehicles, SlotFleet, SlotTable
 from vbi_twin.core.stepper import BridgeStepper
 from vbi_twin.core.traffic import record_to_vehicle
+from vbi_twin.core.vehicles import vehicle_axles
 from vbi_twin.io.config_files import load_config
 from vbi_twin.nodes.messages import axle_ids
 from vbi_twin.protocol.truck_side import TruckSide
@@ -90,15 +92,30 @@ def test_a_rigid_slot_publishes_its_bodies_as_simulate(beams):
         _base(), vehicles=slot_vehicles(2, 5))).fleet)[:4])     # the axles stay joints
     bodies = ('slot00/body0/bounce', 'slot00/body0/pitch', 'slot00/body1/bounce',
               'slot00/body1/pitch')
-    assert names[4:] == bodies
+    assert names[4:8] == bodies
     ref = simulate(replace(_base(), vehicles=(vehicle,)))
     names_ro, ro = vehicle_models.body_readout(vehicle, ref.config.solver.tyres)
     assert len(names_ro) == 4
-    moved, checked = 0.0, 0
+    # the walking beams under the tandems: the pivot's bounce and the beam's pitch
+    model = vehicle_models.of_vehicle(vehicle, vehicle_axles(vehicle, ref.config.solver.tyres))
+    assert names[8:] == tuple(f'slot00/beam{j}/{c}' for j in range(len(model.beams))
+                              for c in ('bounce', 'pitch'))
+    assert (len(model.beams) > 0) == (beams is not None)
+    moved, checked, tilted = 0.0, 0, 0.0
     for s in states:
-        assert s.k % EVERY == 0 and s.z.shape == (8, 3)
+        assert s.k % EVERY == 0 and s.z.shape == (8 + 2 * len(model.beams), 3)
         np.testing.assert_allclose(s.z[:4, 0], ref.body[s.k], rtol=0, atol=1e-9)
-        np.testing.assert_allclose(s.z[4:, 0], ro @ ref.body[s.k], rtol=0, atol=1e-9)
-        moved = max(moved, float(np.abs(s.z[4:, 0]).max()))
+        np.testing.assert_allclose(s.z[4:8, 0], ro @ ref.body[s.k], rtol=0, atol=1e-9)
+        for j, bm in enumerate(model.beams):
+            i1, i2 = bm.axles
+            x1, x2 = model.offsets[i1], model.offsets[i2]
+            u1, u2 = ref.wheel[s.k, i1], ref.wheel[s.k, i2]
+            slope = (u2 - u1) / (x2 - x1)
+            np.testing.assert_allclose(s.z[8 + 2 * j:10 + 2 * j, 0],
+                                       [u1 + slope * (bm.pivot - x1), slope], rtol=0,
+                                       atol=1e-9)
+            tilted = max(tilted, abs(slope))
+        moved = max(moved, float(np.abs(s.z[4:8, 0]).max()))
         checked += 1
     assert checked > 20 and moved > 1e-4          # the bodies bounce and pitch on the way
+    assert beams is None or tilted > 1e-5

@@ -19,6 +19,7 @@ from typing import Any, Dict, List, Optional, Sequence, Tuple
 import numpy as np
 
 from vbi_twin.core import vehicle_models
+from vbi_twin.core.vehicle_models.readout import beam_readout
 
 #: Readouts kept per :class:`StateReadout` before the cache is emptied (vehicles of a stream).
 CACHE_SIZE = 256
@@ -55,15 +56,25 @@ class StateReadout:
     def __init__(self, ids: Sequence[str], tyres: bool = False) -> None:
         self.ids = tuple(ids)
         self.tyres = bool(tyres)
-        self._readouts: Dict[Tuple[str, int], Optional[tuple]] = {}
+        self._readouts: Dict[Tuple[str, int], tuple] = {}
 
     def readout(self, vehicle: Any) -> Optional[Tuple[Tuple[str, ...], np.ndarray]]:
         """Body joint names and map of a :class:`VehicleConfig` (None: per-axle model)."""
+        return self._readout(vehicle)[0]
+
+    def beams(self, vehicle: Any) -> Optional[Tuple[Tuple[str, ...], np.ndarray]]:
+        """Walking-beam joint names and map of a :class:`VehicleConfig` (None: no beam)."""
+        return self._readout(vehicle)[1]
+
+    def _readout(self, vehicle: Any) -> tuple:
         key = (vehicle.name, id(vehicle))
         if key not in self._readouts:
             if len(self._readouts) >= CACHE_SIZE:
                 self._readouts.clear()
-            self._readouts[key] = (vehicle, vehicle_models.body_readout(vehicle, self.tyres))
+            body = vehicle_models.body_readout(vehicle, self.tyres)
+            beams = beam_readout(vehicle, self.tyres) if body is not None else None
+            # the vehicle is kept with its maps: its id is not reused while cached
+            self._readouts[key] = (vehicle, (body, beams))
         return self._readouts[key][1]
 
     def states(self, body: Any) -> List[VehicleState]:
@@ -72,9 +83,14 @@ class StateReadout:
         for name, zrows, axles, vehicle in body.vehicles:
             z = body.z[zrows, :3]
             joints = tuple(self.ids[a] for a in axles)
-            ro = self.readout(vehicle)
+            ro, bo = self._readout(vehicle)
+            rows = [z]
             if ro is not None:
-                z = np.vstack([z, ro[1] @ z])
+                rows.append(ro[1] @ z)
                 joints += tuple(f'{name}/{n}' for n in ro[0])
+            if bo is not None and body.z.shape[1] >= 6:
+                rows.append(bo[1] @ body.z[zrows, 3:6])
+                joints += tuple(f'{name}/{n}' for n in bo[0])
+            z = np.vstack(rows) if len(rows) > 1 else z
             out.append(VehicleState(name, body.k, joints, z))
         return out
