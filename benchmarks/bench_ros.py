@@ -6,12 +6,15 @@ Runs ``vbi-twin launch`` on the case study (La Son - Tuy Loan, 33 m deck, 6 m sl
 
 1. lockstep with 1 truck: simulated time / wall time (target >= 5 x real time), with the
    launch's default block coupling (one exchange per ``solver.block_steps`` = 20 steps) per
-   executor, with the staggered coupling (one exchange per step) for comparison, and with
-   the HL93 as a tractor-semitrailer (rigid bodies with pitch) beside the sprung masses;
+   executor, with the staggered coupling (one exchange per step) for comparison;
 2. lockstep with 20 trucks on the corridor, from 1, 2 and 4 truck nodes (target >= 1 x);
 3. realtime with 20 trucks at 1 kHz steps: the surface -> truck -> bridge round trip (median,
    p99), the lag behind the wall clock of every step and of the last step of every exchange
    (median, p99, worst) and the steps late by more than one exchange period;
+   the 1-truck and 20-truck lockstep runs (one truck node) and the realtime run also with
+   every HL93 as a tractor-semitrailer (rigid bodies with pitch, ``model:
+   tractor_semitrailer``), the runs of the two models alternating, with the ratio
+   articulated / sprung (x real time in lockstep; CPU per step in realtime);
 4. the block and staggered schemes the graph runs against the fully coupled (iterated) one
    in-process, on 1+IM for speeds 40..120 km/h (target: within 0.5 %).
 
@@ -24,7 +27,9 @@ With ``--against REF`` every launched case also runs on the code of the git revi
 (checked out in a temporary worktree, run from the same virtual environment), the runs of the
 two alternating, and prints both figures with their ratio: a before/after comparison in one
 run, on the same machine load.
-Usage: ``python benchmarks/bench_ros.py [--repeat N] [--quick] [--json FILE] [--against REF]``.
+``--models`` runs only the sprung / articulated pairs (and no coupling study).
+Usage: ``python benchmarks/bench_ros.py [--repeat N] [--quick] [--models] [--json FILE]
+[--against REF]``.
 """
 
 import argparse
@@ -46,9 +51,13 @@ ROOT = Path(__file__).resolve().parents[1]
 CASE = str(ROOT / 'config' / 'la_son_tuy_loan.yaml')
 
 
-def fleet_yaml(n: int) -> str:
+#: The HL93 as rigid bodies: tractor and semitrailer (``--set`` of a 1-truck case).
+ARTICULATED = 'tractor_semitrailer'
+
+
+def fleet_yaml(n: int, model: str = 'sprung_mass') -> str:
     """
-    Params file of ``n`` HL93 trucks on the corridor, both directions.
+    Params file of ``n`` HL93 trucks on the corridor, both directions, as ``model``.
 
     Odd trucks drive toward -x; entry times 0.1 s apart and speeds 60..100 km/h, so that
     most of them are on the corridor at the same time.
@@ -57,8 +66,9 @@ def fleet_yaml(n: int) -> str:
              '      names: [' + ', '.join(f't{i:02d}' for i in range(n)) + ']']
     for i in range(n):
         speed = (60.0 + 40.0 * ((i * 7) % n) / max(n - 1, 1)) / 3.6
-        lines.append(f'      t{i:02d}: {{preset: hl93, speed: {speed!r}, entry_time: '
-                     f'{0.1 * i!r}, direction: {1 if i % 2 == 0 else -1}, start_gap: 2.0}}')
+        lines.append(f'      t{i:02d}: {{preset: hl93, model: {model}, speed: {speed!r}, '
+                     f'entry_time: {0.1 * i!r}, direction: {1 if i % 2 == 0 else -1}, '
+                     'start_gap: 2.0}')
     return '\n'.join(lines) + '\n'
 
 
@@ -141,6 +151,8 @@ def main() -> int:
     ap.add_argument('--repeat', type=int, default=3, help='runs per lockstep case (best kept)')
     ap.add_argument('--quick', action='store_true', help='one run each, fewer speeds')
     ap.add_argument('--json', metavar='FILE', help='also write the figures as JSON')
+    ap.add_argument('--models', action='store_true', help='only the sprung / articulated '
+                    'HL93 pairs (lockstep 1 and 20 trucks, realtime 20 trucks)')
     ap.add_argument('--domain-id', type=int, default=100 + os.getpid() % 100)
     ap.add_argument('--against', metavar='REF', help='also run every launched case on the '
                     'code of this git revision, alternating, and print the ratios')
@@ -171,14 +183,96 @@ def compare(after: list, before: list) -> str:
     return f' [before: {b:.2f} x; after / before {a / b:.2f}]'
 
 
+def lockstep_line(out: dict, label: str, runs: tuple, target: float, ref, floor: dict,
+                  case_cfg: VbiConfig) -> None:
+    """Print one lockstep case (``runs``: this tree's and the ``--against`` tree's)."""
+    runs, runs_before = runs
+    if not runs:
+        out['lockstep'][label] = {'failed': True}
+        return
+    probe = machine_probe(case_cfg)
+    best = max(runs, key=lambda r: r['twin']['realtime_factor'])
+    factors = [r['twin']['realtime_factor'] for r in runs]
+    rel = abs(best['impact_factor'] / ref.impact_factor - 1.0)
+    tw = best['twin']
+    print(f'{label}: {max(factors):.2f} x real time (best of {len(runs)}; all '
+          f'{", ".join(f"{f:.2f}" for f in factors)}), target >= {target:g} x '
+          f'[{"ok" if max(factors) >= target else "MISSED"}]; round trip '
+          f'{fmt_q(tw["round_trip_ms"])}; 1+IM {best["impact_factor"]:.6f}, rel. diff '
+          f'to simulate() {rel:.1e}; round trip / bare round trip '
+          f'{tw["round_trip_ms"]["median"] / floor["median"]:.1f}; machine probe '
+          f'{probe:.0f} x, load '
+          f'{os.getloadavg()[0]:.2f}; CPU per step {cpu_text(best)}'
+          + compare(runs, runs_before))
+    out['lockstep'][label] = {'realtime_factor': factors, 'target': target,
+                              'realtime_factor_before': [
+                                  r['twin']['realtime_factor'] for r in runs_before],
+                              'round_trip_ms': tw['round_trip_ms'],
+                              'impact_factor': best['impact_factor'],
+                              'impact_factor_simulate': ref.impact_factor,
+                              'rel_diff': rel, 'steps': best['steps'],
+                              'machine_probe': probe, 'load': os.getloadavg()[0],
+                              'cpu_ms_per_step': cpu_per_step(best)}
+
+
+def ratio(lockstep: dict, into: dict, sprung: str, articulated: str) -> None:
+    """Print and keep the best x real time of ``articulated`` over that of ``sprung``."""
+    a, b = lockstep.get(articulated, {}), lockstep.get(sprung, {})
+    if 'realtime_factor' not in a or 'realtime_factor' not in b:
+        return
+    r = max(a['realtime_factor']) / max(b['realtime_factor'])
+    cpu = (sum(a['cpu_ms_per_step'].values()), sum(b['cpu_ms_per_step'].values()))
+    into[articulated] = r
+    print(f'  articulated / sprung: {r:.2f} x the speed ({max(a["realtime_factor"]):.2f} / '
+          f'{max(b["realtime_factor"]):.2f} x real time); CPU per step {cpu[0]:.2f} / '
+          f'{cpu[1]:.2f} ms')
+
+
+def realtime_line(out: dict, label: str, res: dict, res_before, cfg20: VbiConfig,
+                  case_cfg: VbiConfig) -> None:
+    """Print one realtime run; keep the one of least CPU per step under ``label``."""
+    probe = machine_probe(case_cfg)
+    tw = res['twin']
+    per = tw.get('steps_per_exchange') or 1
+    period = 1e3 * cfg20.solver.dt * per
+    held = tw['exchange_lag_ms']['p99'] < period
+    print(f'{label}, 1 kHz, {per} steps per exchange: {res["steps"]} steps in '
+          f'{res["wall_s"]:.3f} s wall ({tw["realtime_factor"]:.4f} x); round trip '
+          f'{fmt_q(tw["round_trip_ms"])}; lag behind the wall clock of every step '
+          f'{fmt_q(tw["lag_ms"])} (a step waits for the last of its block: up to '
+          f'{per - 1} ms by construction), of the last step of each exchange '
+          f'{fmt_q(tw["exchange_lag_ms"])}; {tw["late_steps"]} of {res["steps"]} steps later '
+          f'than one exchange period ({period:g} ms) [{"ok" if held else "MISSED"}: p99 '
+          f'exchange lag below one exchange period]; machine probe {probe:.0f} x, load '
+          f'{os.getloadavg()[0]:.2f}; CPU per step {cpu_text(res)}')
+    if res_before is not None:
+        tb = res_before['twin']
+        print(f'  before: round trip {fmt_q(tb["round_trip_ms"])}; exchange lag '
+              f'{fmt_q(tb["exchange_lag_ms"])}; {tb["late_steps"]} late steps; CPU per step '
+              f'{cpu_text(res_before)}')
+        out[f'{label} before'] = {'round_trip_ms': tb['round_trip_ms'],
+                                  'exchange_lag_ms': tb['exchange_lag_ms'],
+                                  'late_steps': tb['late_steps'],
+                                  'cpu_ms_per_step': cpu_per_step(res_before)}
+    row = {'realtime_factor': tw['realtime_factor'], 'exchange_lag_ms': tw['exchange_lag_ms'],
+           'steps_per_exchange': per, 'round_trip_ms': tw['round_trip_ms'],
+           'lag_ms': tw['lag_ms'], 'late_steps': tw['late_steps'], 'steps': res['steps'],
+           'cpu_ms_per_step': cpu_per_step(res), 'machine_probe': probe}
+    kept = out.setdefault('realtime', {}).get(label)
+    if kept is None or (sum(row['cpu_ms_per_step'].values())
+                        < sum(kept['cpu_ms_per_step'].values())):
+        out['realtime'][label] = row
+
+
 def run_all(opts: argparse.Namespace, before: str) -> int:
     """Run the benchmark (``before``: the tree of ``--against``, or '')."""
     repeat = 1 if opts.quick else max(opts.repeat, 1)
     out = {'load_average': os.getloadavg(), 'cpus': os.cpu_count()}
     print(f'load average {out["load_average"][0]:.2f} on {out["cpus"]} cpus')
     tmp = Path(tempfile.mkdtemp(prefix='bench_ros_'))
-    fleet = tmp / 'fleet20.yaml'
+    fleet, fleet_a = tmp / 'fleet20.yaml', tmp / 'fleet20_articulated.yaml'
     fleet.write_text(fleet_yaml(20))
+    fleet_a.write_text(fleet_yaml(20, ARTICULATED))
     cfg20 = load_config([CASE, str(fleet)])
     simulate(load_config(CASE))     # (the first run loads the compiled kernels)
     ref1 = simulate(load_config(CASE))
@@ -199,97 +293,70 @@ def run_all(opts: argparse.Namespace, before: str) -> int:
     ref1 = simulate(with_overrides(load_config(CASE), block))
     ref1s = simulate(with_overrides(load_config(CASE), {'solver.coupling': 'staggered'}))
     ref20 = simulate(with_overrides(cfg20, block))
-    articulated = {'vehicles.0.model': 'tractor_semitrailer'}
-    ref1a = simulate(with_overrides(load_config(CASE), {**block, **articulated}))
-    cases = [
-        ('lockstep, 1 truck, EventsExecutor', ['--config', CASE], 5.0, ref1),
-        ('lockstep, 1 articulated truck (tractor-semitrailer HL93)',
-         ['--config', CASE, '--set', 'vehicles.0.model=tractor_semitrailer'], 5.0, ref1a),
-        ('lockstep, 1 truck, SingleThreadedExecutor', ['--config', CASE, '--executor',
-                                                       'single'], 5.0, ref1),
-        ('lockstep, 1 truck, staggered coupling', ['--config', CASE, '--coupling',
-                                                   'staggered'], 5.0, ref1s),
-        ('lockstep, 20 trucks, 1 truck node', ['--config', CASE, '--config', str(fleet)],
-         1.0, ref20),
-        ('lockstep, 20 trucks, 2 truck nodes', ['--config', CASE, '--config', str(fleet),
-                                                '--trucks', '2'], 1.0, ref20),
-        ('lockstep, 20 trucks, 4 truck nodes', ['--config', CASE, '--config', str(fleet),
-                                                '--trucks', '4'], 1.0, ref20),
+    ref1a = simulate(with_overrides(load_config(CASE), {**block,
+                                                        'vehicles.0.model': ARTICULATED}))
+    ref20a = simulate(with_overrides(load_config([CASE, str(fleet_a)]), block))
+    one, twenty = ['--config', CASE], ['--config', CASE, '--config', str(fleet)]
+    # (label, launch arguments, target x real time, reference); a pair alternates its runs
+    groups = [
+        [('lockstep, 1 truck, EventsExecutor', one, 5.0, ref1),
+         ('lockstep, 1 articulated truck (tractor-semitrailer HL93)',
+          one + ['--set', f'vehicles.0.model={ARTICULATED}'], 5.0, ref1a)],
+        [('lockstep, 20 trucks, 1 truck node', twenty, 1.0, ref20),
+         ('lockstep, 20 articulated trucks, 1 truck node',
+          ['--config', CASE, '--config', str(fleet_a)], 1.0, ref20a)],
     ]
+    if not opts.models:
+        groups += [
+            [('lockstep, 1 truck, SingleThreadedExecutor', one + ['--executor', 'single'],
+              5.0, ref1)],
+            [('lockstep, 1 truck, staggered coupling', one + ['--coupling', 'staggered'], 5.0,
+              ref1s)],
+            [('lockstep, 20 trucks, 2 truck nodes', twenty + ['--trucks', '2'], 1.0, ref20)],
+            [('lockstep, 20 trucks, 4 truck nodes', twenty + ['--trucks', '4'], 1.0, ref20)],
+        ]
     out['lockstep'] = {}
+    out['articulated_over_sprung'] = {}
     case_cfg = load_config(CASE)
-    for label, args, target, ref in cases:
-        runs, runs_before = [], []
+    for group in groups:
+        runs = {c[0]: ([], []) for c in group}
         for _ in range(repeat):
-            for tree, into in [('', runs)] + ([(before, runs_before)] if before else []):
-                try:
-                    into.append(launch(args, opts.domain_id, tree))
-                except RuntimeError as exc:
-                    print(f'{label}: FAILED run{" (before)" if tree else ""}: {exc}')
-        if not runs:
-            out['lockstep'][label] = {'failed': True}
-            continue
-        probe = machine_probe(case_cfg)
-        best = max(runs, key=lambda r: r['twin']['realtime_factor'])
-        factors = [r['twin']['realtime_factor'] for r in runs]
-        rel = abs(best['impact_factor'] / ref.impact_factor - 1.0)
-        tw = best['twin']
-        print(f'{label}: {max(factors):.2f} x real time (best of {len(runs)}; all '
-              f'{", ".join(f"{f:.2f}" for f in factors)}), target >= {target:g} x '
-              f'[{"ok" if max(factors) >= target else "MISSED"}]; round trip '
-              f'{fmt_q(tw["round_trip_ms"])}; 1+IM {best["impact_factor"]:.6f}, rel. diff '
-              f'to simulate() {rel:.1e}; round trip / bare round trip '
-              f'{tw["round_trip_ms"]["median"] / floor["median"]:.1f}; machine probe '
-              f'{probe:.0f} x, load '
-              f'{os.getloadavg()[0]:.2f}; CPU per step {cpu_text(best)}'
-              + compare(runs, runs_before))
-        out['lockstep'][label] = {'realtime_factor': factors, 'target': target,
-                                  'realtime_factor_before': [
-                                      r['twin']['realtime_factor'] for r in runs_before],
-                                  'round_trip_ms': tw['round_trip_ms'],
-                                  'impact_factor': best['impact_factor'],
-                                  'impact_factor_simulate': ref.impact_factor,
-                                  'rel_diff': rel, 'steps': best['steps'],
-                                  'machine_probe': probe, 'load': os.getloadavg()[0],
-                                  'cpu_ms_per_step': cpu_per_step(best)}
+            for label, args, _, _ in group:
+                for tree, into in [('', 0)] + ([(before, 1)] if before else []):
+                    try:
+                        runs[label][into].append(launch(args, opts.domain_id, tree))
+                    except RuntimeError as exc:
+                        print(f'{label}: FAILED run{" (before)" if tree else ""}: {exc}')
+        for label, _, target, ref in group:
+            lockstep_line(out, label, runs[label], target, ref, floor, case_cfg)
+        if len(group) == 2:
+            ratio(out['lockstep'], out['articulated_over_sprung'], group[0][0], group[1][0])
 
-    rt_args = ['--config', CASE, '--config', str(fleet), '--mode', 'realtime']
-    try:
-        res = launch(rt_args, opts.domain_id)
-        res_before = launch(rt_args, opts.domain_id, before) if before else None
-    except RuntimeError as exc:
-        print(f'realtime, 20 trucks: FAILED: {exc}')
-        return 1
-    probe = machine_probe(case_cfg)
-    tw = res['twin']
-    per = tw.get('steps_per_exchange') or 1
-    period = 1e3 * cfg20.solver.dt * per
-    held = tw['exchange_lag_ms']['p99'] < period
-    print(f'realtime, 20 trucks, 1 kHz, {per} steps per exchange: {res["steps"]} steps in '
-          f'{res["wall_s"]:.3f} s wall ({tw["realtime_factor"]:.4f} x); round trip '
-          f'{fmt_q(tw["round_trip_ms"])}; lag behind the wall clock of every step '
-          f'{fmt_q(tw["lag_ms"])} (a step waits for the last of its block: up to '
-          f'{per - 1} ms by construction), of the last step of each exchange '
-          f'{fmt_q(tw["exchange_lag_ms"])}; {tw["late_steps"]} of {res["steps"]} steps later '
-          f'than one exchange period ({period:g} ms) [{"ok" if held else "MISSED"}: p99 '
-          f'exchange lag below one exchange period]; machine probe {probe:.0f} x, load '
-          f'{os.getloadavg()[0]:.2f}; CPU per step {cpu_text(res)}')
-    if res_before is not None:
-        tb = res_before['twin']
-        print(f'  before: round trip {fmt_q(tb["round_trip_ms"])}; exchange lag '
-              f'{fmt_q(tb["exchange_lag_ms"])}; {tb["late_steps"]} late steps; CPU per step '
-              f'{cpu_text(res_before)}')
-        out['realtime_20_before'] = {'round_trip_ms': tb['round_trip_ms'],
-                                     'exchange_lag_ms': tb['exchange_lag_ms'],
-                                     'late_steps': tb['late_steps'],
-                                     'cpu_ms_per_step': cpu_per_step(res_before)}
-    out['realtime_20'] = {'realtime_factor': tw['realtime_factor'],
-                          'exchange_lag_ms': tw['exchange_lag_ms'],
-                          'steps_per_exchange': per,
-                          'round_trip_ms': tw['round_trip_ms'], 'lag_ms': tw['lag_ms'],
-                          'late_steps': tw['late_steps'], 'steps': res['steps'],
-                          'cpu_ms_per_step': cpu_per_step(res),
-                          'machine_probe': probe}
+    realtime = [('realtime, 20 trucks', twenty + ['--mode', 'realtime'], cfg20)]
+    realtime.append(('realtime, 20 articulated trucks',
+                     ['--config', CASE, '--config', str(fleet_a), '--mode', 'realtime'],
+                     cfg20))
+    for i in range(repeat if opts.models else 1):
+        for label, args, cfg in realtime:
+            try:
+                res = launch(args, opts.domain_id)
+                res_before = launch(args, opts.domain_id, before) if before else None
+            except RuntimeError as exc:
+                print(f'{label}: FAILED: {exc}')
+                return 1
+            realtime_line(out, label, res, res_before, cfg, case_cfg)
+    sprung = out['realtime']['realtime, 20 trucks']
+    art = out['realtime']['realtime, 20 articulated trucks']
+    cpu = [sum(r['cpu_ms_per_step'].values()) for r in (sprung, art)]
+    out['articulated_over_sprung']['realtime, 20 trucks: CPU per step'] = cpu[1] / cpu[0]
+    print(f'realtime, 20 trucks: CPU per step articulated / sprung {cpu[1] / cpu[0]:.2f} '
+          f'({cpu[1]:.2f} / {cpu[0]:.2f} ms); p99 exchange lag {art["exchange_lag_ms"]["p99"]:.2f}'
+          f' / {sprung["exchange_lag_ms"]["p99"]:.2f} ms')
+    out['realtime_20'] = sprung
+    if opts.models:
+        if opts.json:
+            Path(opts.json).write_text(json.dumps(out, indent=2, default=float))
+        return 0
 
     speeds = [60.0, 100.0] if opts.quick else [40.0, 60.0, 80.0, 100.0, 120.0]
     out['coupling'] = []
