@@ -46,18 +46,24 @@ import ros_floor  # (benchmarks/ is on sys.path when this script runs)
 from vbi_twin.core.config import VbiConfig, with_overrides
 from vbi_twin.core.simulate import simulate
 from vbi_twin.io.config_files import load_config
+from vbi_twin.study.vehicle_model import PITCH_RADIUS
 
 ROOT = Path(__file__).resolve().parents[1]
 CASE = str(ROOT / 'config' / 'la_son_tuy_loan.yaml')
 
 
-#: The HL93 as rigid bodies: tractor and semitrailer (``--set`` of a 1-truck case).
+#: The HL93 as rigid bodies: tractor and semitrailer with the pitch radius of gyration of
+#: ``vbi-twin study vehicle-model`` (the lumped default inertias make it move exactly as the
+#: sprung masses: the same kernel cost, but no pitch to speak of).
 ARTICULATED = 'tractor_semitrailer'
+ARTICULATED_KEYS = {'model': ARTICULATED, 'pitch_radius': PITCH_RADIUS}
 
 
 def fleet_yaml(n: int, model: str = 'sprung_mass') -> str:
     """
     Params file of ``n`` HL93 trucks on the corridor, both directions, as ``model``.
+
+    The articulated trucks take :data:`ARTICULATED_KEYS`.
 
     Odd trucks drive toward -x; entry times 0.1 s apart and speeds 60..100 km/h, so that
     most of them are on the corridor at the same time.
@@ -66,7 +72,9 @@ def fleet_yaml(n: int, model: str = 'sprung_mass') -> str:
              '      names: [' + ', '.join(f't{i:02d}' for i in range(n)) + ']']
     for i in range(n):
         speed = (60.0 + 40.0 * ((i * 7) % n) / max(n - 1, 1)) / 3.6
-        lines.append(f'      t{i:02d}: {{preset: hl93, model: {model}, speed: {speed!r}, '
+        keys = (f'model: {model}, pitch_radius: {PITCH_RADIUS!r}' if model == ARTICULATED
+                else f'model: {model}')
+        lines.append(f'      t{i:02d}: {{preset: hl93, {keys}, speed: {speed!r}, '
                      f'entry_time: {0.1 * i!r}, direction: {1 if i % 2 == 0 else -1}, '
                      'start_gap: 2.0}')
     return '\n'.join(lines) + '\n'
@@ -293,15 +301,16 @@ def run_all(opts: argparse.Namespace, before: str) -> int:
     ref1 = simulate(with_overrides(load_config(CASE), block))
     ref1s = simulate(with_overrides(load_config(CASE), {'solver.coupling': 'staggered'}))
     ref20 = simulate(with_overrides(cfg20, block))
-    ref1a = simulate(with_overrides(load_config(CASE), {**block,
-                                                        'vehicles.0.model': ARTICULATED}))
+    ref1a = simulate(with_overrides(load_config(CASE), {
+        **block, **{f'vehicles.0.{k}': v for k, v in ARTICULATED_KEYS.items()}}))
     ref20a = simulate(with_overrides(load_config([CASE, str(fleet_a)]), block))
     one, twenty = ['--config', CASE], ['--config', CASE, '--config', str(fleet)]
     # (label, launch arguments, target x real time, reference); a pair alternates its runs
     groups = [
         [('lockstep, 1 truck, EventsExecutor', one, 5.0, ref1),
          ('lockstep, 1 articulated truck (tractor-semitrailer HL93)',
-          one + ['--set', f'vehicles.0.model={ARTICULATED}'], 5.0, ref1a)],
+          one + [a for k, v in ARTICULATED_KEYS.items() for a in ('--set', f'vehicles.0.{k}={v}')],
+          5.0, ref1a)],
         [('lockstep, 20 trucks, 1 truck node', twenty, 1.0, ref20),
          ('lockstep, 20 articulated trucks, 1 truck node',
           ['--config', CASE, '--config', str(fleet_a)], 1.0, ref20a)],
