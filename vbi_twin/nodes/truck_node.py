@@ -129,7 +129,7 @@ class TruckNode(TwinNode):
                 or self.pub_axles.get_subscription_count() < need - bridge + per_step
                 or self.pub_next.get_subscription_count() < per_step
                 or any(p.get_subscription_count() < rec for p in self.pub_state.values())
-                or (monitor and (self.pub_vehicles.get_subscription_count() < monitor
+                or (monitor and (self._vehicle_readers() < monitor
                                  or self.pub_loads.get_subscription_count() < monitor + rec))):
             return
         # the registration (step 0) is sent once: to the bridge itself, not to whichever
@@ -138,6 +138,12 @@ class TruckNode(TwinNode):
                            and self.peer_on(self.sub_surface.topic_name, BRIDGE, True)):
             return
         self._dispatch(self.side.register(time.monotonic()))
+
+    def _vehicle_readers(self) -> int:
+        """Readers of the vehicle announcements but the bridge's markers (the monitors)."""
+        pub = self.pub_vehicles
+        n = pub.get_subscription_count()
+        return n - 1 if n and self.peer_on(pub.topic_name, BRIDGE) else n
 
     @property
     def rejected(self) -> dict:
