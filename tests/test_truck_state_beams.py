@@ -106,3 +106,32 @@ def test_sprung_masses_have_axle_rows_only(preset):
     st, = StateReadout(['t/0', 't/1', 't/2']).states(
         BodyState(0, np.zeros((3, 6)), (('t', rows, rows, v),)))
     assert st.names == ('t/0', 't/1', 't/2')
+
+
+def test_a_node_of_mixed_vehicles_reads_each_as_alone_and_a_nan_stays_in_its_vehicle():
+    """Sprung, rigid and beamed vehicles in one body state: each message as of it alone."""
+    from vbi_twin.core.config import VehicleConfig
+    vehicles = [record_to_vehicle(REC, gravity=G, model='rigid', walking_beams=(400.0, 150.0)),
+                VehicleConfig(preset='hl93', name='t'),
+                record_to_vehicle(REC, gravity=G, model='rigid'),
+                record_to_vehicle(REC, gravity=G, model='rigid', walking_beams=(400.0, 150.0))]
+    names = ['a', 't', 'b', 'c']
+    counts = [5, 3, 5, 5]
+    rng = np.random.default_rng(5)
+    z = rng.normal(size=(sum(counts), 6))
+    z[0, 0] = np.nan                                       # vehicle a's front axle
+    ids = [f'{n}/{i}' for n, c in zip(names, counts) for i in range(c)]
+    starts = np.cumsum([0] + counts)
+    owners = tuple((n, np.arange(a, a + c)[::-1], np.arange(a, a + c)[::-1], v)
+                   for n, v, a, c in zip(names, vehicles, starts, counts))
+    together = StateReadout(ids).states(BodyState(3, z, owners))
+    assert [s.vehicle for s in together] == names
+    for own, got in zip(owners, together):
+        alone, = StateReadout(ids).states(BodyState(3, z, (own,)))
+        assert got.names == alone.names and got.k == 3
+        np.testing.assert_array_equal(got.z, alone.z)
+    assert np.isnan(together[0].z).any()
+    assert all(np.isfinite(s.z).all() for s in together[1:])
+    assert [len(s.names) for s in together] == [5 + 4 + 4, 3, 5 + 4, 5 + 4 + 4]
+    # the reversed rows: the axle rows follow the owner's row order
+    np.testing.assert_array_equal(together[1].z, z[starts[1]:starts[2]][::-1, :3])

@@ -57,6 +57,8 @@ class StateReadout:
         self.ids = tuple(ids)
         self.tyres = bool(tyres)
         self._readouts: Dict[Tuple[str, int], tuple] = {}
+        self._plans: Dict[Tuple[str, int], tuple] = {}
+        self._layouts: Dict[tuple, tuple] = {}
 
     def readout(self, vehicle: Any) -> Optional[Tuple[Tuple[str, ...], np.ndarray]]:
         """Body joint names and map of a :class:`VehicleConfig` (None: per-axle model)."""
@@ -77,20 +79,76 @@ class StateReadout:
             self._readouts[key] = (vehicle, (body, beams))
         return self._readouts[key][1]
 
+    def _plan(self, name: str, axles: Sequence[int], vehicle: Any) -> tuple:
+        """``(vehicle, joints, maps)`` of one vehicle's message (cached by name and vehicle)."""
+        key = (name, id(vehicle))
+        plan = self._plans.get(key)
+        if plan is None:
+            if len(self._plans) >= CACHE_SIZE:
+                self._plans.clear()
+            ro, bo = self._readout(vehicle)
+            joints = tuple(self.ids[a] for a in axles)
+            maps = None
+            if ro is not None:
+                joints += tuple(f'{name}/{j}' for j in ro[0])
+                if bo is not None:
+                    joints += tuple(f'{name}/{j}' for j in bo[0])
+                maps = (ro[1], None if bo is None else bo[1])
+            # the vehicle is kept with its plan: its id is not reused while cached
+            plan = self._plans[key] = (vehicle, joints, maps)
+        return plan
+
+    def _layout(self, body: Any, wheels: bool) -> tuple:
+        """
+        Where each vehicle's rows of ``body`` go in one array of all the messages' rows.
+
+        ``(gather, axle_dst, rows, vehicles, groups)``: the body-state rows read, the rows
+        their axle rows go to, the rows in all, ``(name, joints, start, stop)`` of each
+        message and, for the vehicles whose maps have one shape, ``(dst, src, maps, column)``
+        to compute their body (column 0) or beam (column 3) rows in one product.  Cached by
+        the vehicles (a stream's change at block boundaries).
+        """
+        key = (wheels,) + tuple((name, id(v)) for name, _, _, v in body.vehicles)
+        lay = self._layouts.get(key)
+        if lay is not None:
+            return lay
+        if len(self._layouts) >= CACHE_SIZE:
+            self._layouts.clear()
+        gather, axle_dst, vehicles, keep = [], [], [], []
+        groups: Dict[tuple, Tuple[list, list, list]] = {}
+        rows = g = 0
+        for name, zrows, axles, vehicle in body.vehicles:
+            keep.append(vehicle)
+            _, joints, maps = self._plan(name, axles, vehicle)
+            nz = len(zrows)
+            src = np.arange(g, g + nz)
+            gather.append(np.asarray(zrows, dtype=np.int64))
+            axle_dst.append(np.arange(rows, rows + nz))
+            start, rows, g = rows, rows + nz, g + nz
+            for mp, col in ((maps or (None, None))[0], 0), ((maps or (None, None))[1], 3):
+                if mp is None or (col == 3 and not wheels):   # no wheel states: no beams
+                    continue
+                grp = groups.setdefault((mp.shape, col), ([], [], []))
+                grp[0].append(np.arange(rows, rows + mp.shape[0]))
+                grp[1].append(src)
+                grp[2].append(mp)
+                rows += mp.shape[0]
+            vehicles.append((name, joints[:rows - start], start, rows))
+        empty = np.zeros(0, dtype=np.int64)
+        lay = (np.concatenate(gather) if gather else empty,
+               np.concatenate(axle_dst) if axle_dst else empty, rows, tuple(vehicles),
+               [(np.concatenate(d), np.array(sr), np.array(ms), col)
+                for (_, col), (d, sr, ms) in groups.items()], keep)
+        self._layouts[key] = lay        # (the vehicles kept: their ids are not reused)
+        return lay
+
     def states(self, body: Any) -> List[VehicleState]:
         """One :class:`VehicleState` per vehicle of ``body`` (a ``BodyState``)."""
-        out = []
-        for name, zrows, axles, vehicle in body.vehicles:
-            z = body.z[zrows, :3]
-            joints = tuple(self.ids[a] for a in axles)
-            ro, bo = self._readout(vehicle)
-            rows = [z]
-            if ro is not None:
-                rows.append(ro[1] @ z)
-                joints += tuple(f'{name}/{n}' for n in ro[0])
-            if bo is not None and body.z.shape[1] >= 6:
-                rows.append(bo[1] @ body.z[zrows, 3:6])
-                joints += tuple(f'{name}/{n}' for n in bo[0])
-            z = np.vstack(rows) if len(rows) > 1 else z
-            out.append(VehicleState(name, body.k, joints, z))
-        return out
+        gather, axle_dst, rows, vehicles, groups, _ = self._layout(body, body.z.shape[1] >= 6)
+        zg = body.z[gather]
+        out = np.empty((rows, 3))
+        out[axle_dst] = zg[:, :3]
+        for dst, src, maps, col in groups:
+            # each vehicle's map on its own rows only (a NaN stays in its vehicle)
+            out[dst] = np.matmul(maps, zg[src, col:col + 3]).reshape(-1, 3)
+        return [VehicleState(name, body.k, joints, out[a:b]) for name, joints, a, b in vehicles]
