@@ -20,6 +20,11 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 export AMENT_PREFIX_PATH := $(VENV_ABS)$(if $(AMENT_PREFIX_PATH),:$(AMENT_PREFIX_PATH))
 export NUMBA_CACHE_DIR := $(VENV_ABS)/numba_cache
 export PIP_DISABLE_PIP_VERSION_CHECK := 1
+# Python keeps the compiled bytecode of the package and of the tests (pytest's rewritten
+# assertions) under __pycache__, so that the hundreds of processes a test run starts (nodes,
+# CLI runs, xdist workers) do not compile every module again: an environment that turns the
+# bytecode cache off (PYTHONDONTWRITEBYTECODE) would cost each of them a few tenths of a second.
+export PYTHONDONTWRITEBYTECODE :=
 
 .PHONY: all venv kernels js sysdeps run test test-fast bench lint clean
 
