@@ -19,7 +19,8 @@ from vbi_twin.core.config import VbiConfig, with_overrides
 from vbi_twin.core.drive import initial_state, kernel_args
 from vbi_twin.core.kernels.banded import (band_cho_solve, band_for_kernels, band_matvec2,
                                           factor_for_kernels, structure_step)
-from vbi_twin.core.kernels.newmark_rows import band_columns, damped, newmark_step
+from vbi_twin.core.kernels.newmark_rows import (band_columns, damped, newmark_step, rhs_of,
+                                                solve_update, solve_update_pair)
 from vbi_twin.core.kernels.operators import operator_scratch
 from vbi_twin.core.kernels.tyre import tyred
 from vbi_twin.core.model import build_model
@@ -77,6 +78,36 @@ def test_newmark_step_equals_the_plain_step(n, with_c):
     structure_step(mt, ct, ut, nm, u, v, a, load, *outs)
     for got, want in zip(outs, ref):
         assert np.array_equal(got, want)
+
+
+@pytest.mark.parametrize('n', [4, 6, 11, 40])
+@pytest.mark.parametrize('shared', [False, True])
+def test_the_paired_solve_equals_two_solves(n, shared):
+    """Two interleaved steps, the second in place, each equal to its own solve_update."""
+    rng = np.random.default_rng(100 + n)
+    mt, ct, ut, nm = _random_structure(n, rng, True)
+    mb, cb = np.empty((6, n)), np.empty((6, n))
+    band_columns(mt, mb)
+    band_columns(ct, cb)
+    first = [rng.standard_normal(n) for _ in range(3)]
+    second = [s.copy() for s in first] if shared else [rng.standard_normal(n) for _ in range(3)]
+    loads = rng.standard_normal(n), rng.standard_normal(n)
+    rins = []
+    for state in (first, second):
+        rins.append(np.zeros(n))
+        rhs_of(mb, cb, True, nm, *state, rins[-1], np.zeros(n), np.zeros(n))
+    want = []
+    for state, rin, load in zip((first, second), rins, loads):
+        outs = [np.zeros(n) for _ in range(3)]
+        solve_update(ut, nm, *state, rin, load, *outs, np.zeros(n))
+        want.append(outs)
+    outs = [np.full(n, np.nan) for _ in range(3)]
+    if shared:      # the second step reads the first's inputs and overwrites them
+        second, rins[1] = first, rins[0]
+    solve_update_pair(ut, nm, *first, rins[0], loads[0], *outs, np.zeros(n), *second, rins[1],
+                      loads[1], *second, np.zeros(n))
+    for got, ref in zip(outs + second, want[0] + want[1]):
+        assert np.array_equal(got, ref)
 
 
 def _setup(sets):

@@ -7,8 +7,10 @@ load's).  Within a block the axles' positions are known when it starts, so
 :func:`predict_pass` fills the three operators of each axle and step once
 (:func:`~.batched_contact.axle_surfaces`), takes the explicit predictor only at the DOFs they
 read, and keeps the order-0 weights for the loads of the block (:func:`load_step`).  The
-structure steps with :func:`~.newmark_rows.solve_update`, and the right-hand side of a
-state (:func:`~.newmark_rows.rhs_of`) is summed once for the steps that start from it.  The
+structure steps with :func:`~.newmark_rows.solve_update`, two independent steps (a block's
+prediction and its structural step) with :func:`~.newmark_rows.solve_update_pair`
+(:func:`load_step_pair`), and the right-hand side of a state (:func:`~.newmark_rows.rhs_of`)
+is summed once for the steps that start from it.  The
 arithmetic is that of :func:`~.contact.surface`, :func:`~.operators.scatter` and
 :func:`~.banded.structure_step` operation for operation, so the numbers are the same bit for
 bit.
@@ -23,7 +25,7 @@ from vbi_twin.core.jit import kernel
 
 from vbi_twin.core.kernels.batched_contact import axle_surfaces, scatter_weights
 from vbi_twin.core.kernels.borrow import borrow
-from vbi_twin.core.kernels.newmark_rows import rhs_of, solve_update
+from vbi_twin.core.kernels.newmark_rows import rhs_of, solve_update, solve_update_pair
 from vbi_twin.core.kernels.operators import operator
 
 
@@ -56,6 +58,36 @@ def load_step(mb, cb, cflag, ut, nm, u, v, a, rin, d0, w0, c0, f, load, uo, vo, 
             load[d0[j, i]] = 0.0
     if carry:
         rhs_of(mb, cb, cflag, nm, uo, vo, ao, rout, tmp, tmp2)
+
+
+@kernel
+def load_step_pair(mb, cb, cflag, ut, nm, d0, w0, c0, tmp, tmp2, u, v, a, rin, f, load, uo, vo,
+                   ao, rout, y, carry, u2, v2, a2, rin2, f2, load2, uo2, vo2, ao2, rout2, y2,
+                   carry2):
+    """
+    Two :func:`load_step` with the same axle weights at once, the same numbers.
+
+    The first from ``(u, v, a)`` with the forces ``f``, the second from ``(u2, v2, a2)`` with
+    ``f2``, each with its own ``load``, ``y`` and ``carry`` and the arguments of
+    :func:`load_step`; the substitutions of the two run interleaved
+    (:func:`~.newmark_rows.solve_update_pair`, which says which arrays may be shared).
+    ``tmp``, ``tmp2`` are scratch of ``n_free`` entries.
+    """
+    d0, w0, c0, f, load = borrow(d0), borrow(w0), borrow(c0), borrow(f), borrow(load)
+    f2, load2 = borrow(f2), borrow(load2)
+    n = u.shape[0]
+    scatter_weights(d0, w0, c0, f, load.reshape((n, 1)), 0)
+    scatter_weights(d0, w0, c0, f2, load2.reshape((n, 1)), 0)
+    solve_update_pair(ut, nm, u, v, a, rin, load, uo, vo, ao, y, u2, v2, a2, rin2, load2, uo2,
+                      vo2, ao2, y2)
+    for j in range(c0.shape[0]):
+        for i in range(c0[j]):
+            load[d0[j, i]] = 0.0
+            load2[d0[j, i]] = 0.0
+    if carry:
+        rhs_of(mb, cb, cflag, nm, uo, vo, ao, rout, tmp, tmp2)
+    if carry2:
+        rhs_of(mb, cb, cflag, nm, uo2, vo2, ao2, rout2, tmp, tmp2)
 
 
 @kernel

@@ -182,3 +182,78 @@ def newmark_step(mb, cb, cflag, ut, nm, u, v, a, load, uo, vo, ao, y, tmp, tmp2)
     """
     rhs_of(mb, cb, cflag, nm, u, v, a, y, tmp, tmp2)
     solve_update(ut, nm, u, v, a, y, load, uo, vo, ao, y)
+
+
+@kernel
+def solve_update_pair(ut, nm, u, v, a, rin, load, uo, vo, ao, y, u2, v2, a2s, rin2, load2, uo2,
+                      vo2, ao2, y2):
+    """
+    Two independent :func:`solve_update` at once, interleaved row by row, the same numbers.
+
+    The substitutions are chains of dependent operations whose latency, not their count, sets
+    the time of a step; two chains in one loop take about the time of one.  The first step
+    ``(u, v, a) -> (uo, vo, ao)`` and the second ``(u2, v2, a2s) -> (uo2, vo2, ao2)`` may share
+    their inputs, and the second may be in place (``uo2`` is ``u2``) when the first's input
+    is the second's; the first's outputs must not be the second's inputs.
+    """
+    ut, u, v, a, rin = borrow(ut), borrow(u), borrow(v), borrow(a), borrow(rin)
+    load, uo, vo, ao, y = borrow(load), borrow(uo), borrow(vo), borrow(ao), borrow(y)
+    u2, v2, a2s, rin2 = borrow(u2), borrow(v2), borrow(a2s), borrow(rin2)
+    load2, uo2, vo2, ao2, y2 = borrow(load2), borrow(uo2), borrow(vo2), borrow(ao2), borrow(y2)
+    a0, a2, a3, dt, gam = nm[0], nm[2], nm[3], nm[6], nm[7]
+    n = u.shape[0]
+    for r in range(min(n, 5)):      # the forward substitutions U^T z = rhs
+        acc = rin[r] + load[r]
+        acc2 = rin2[r] + load2[r]
+        for i in range(0, r):
+            acc -= ut[r, 5 + i - r] * y[i]
+            acc2 -= ut[r, 5 + i - r] * y2[i]
+        y[r] = acc * ut[r, 5]
+        y2[r] = acc2 * ut[r, 5]
+    if n > 5:
+        b5, b4, b3, b2, b1 = y[0], y[1], y[2], y[3], y[4]
+        c5, c4, c3, c2, c1 = y2[0], y2[1], y2[2], y2[3], y2[4]
+        for q in range(n - 5):
+            r = q + 5
+            t0, t1, t2, t3, t4, t5 = ut[r, 0], ut[r, 1], ut[r, 2], ut[r, 3], ut[r, 4], ut[r, 5]
+            z = ((rin[r] + load[r]) - t0 * b5 - t1 * b4 - t2 * b3 - t3 * b2 - t4 * b1) * t5
+            z2 = ((rin2[r] + load2[r]) - t0 * c5 - t1 * c4 - t2 * c3 - t3 * c2 - t4 * c1) * t5
+            y[r] = z
+            y2[r] = z2
+            b5, b4, b3, b2, b1 = b4, b3, b2, b1, z
+            c5, c4, c3, c2, c1 = c4, c3, c2, c1, z2
+    for q in range(min(n, 5)):      # the backward substitutions U x = z
+        i = n - 1 - q
+        acc = y[i]
+        acc2 = y2[i]
+        for j in range(i + 1, n):
+            acc -= ut[j, 5 + i - j] * y[j]
+            acc2 -= ut[j, 5 + i - j] * y2[j]
+        y[i] = acc * ut[i, 5]
+        y2[i] = acc2 * ut[i, 5]
+    if n > 5:
+        x1, x2, x3, x4, x5 = y[n - 5], y[n - 4], y[n - 3], y[n - 2], y[n - 1]
+        w1, w2, w3, w4, w5 = y2[n - 5], y2[n - 4], y2[n - 3], y2[n - 2], y2[n - 1]
+        for q in range(n - 5):
+            i = n - 6 - q
+            s1, s2, s3, s4 = ut[i + 1, 4], ut[i + 2, 3], ut[i + 3, 2], ut[i + 4, 1]
+            s5, s0 = ut[i + 5, 0], ut[i, 5]
+            x = (y[i] - s1 * x1 - s2 * x2 - s3 * x3 - s4 * x4 - s5 * x5) * s0
+            w = (y2[i] - s1 * w1 - s2 * w2 - s3 * w3 - s4 * w4 - s5 * w5) * s0
+            y[i] = x
+            y2[i] = w
+            x5, x4, x3, x2, x1 = x4, x3, x2, x1, x
+            w5, w4, w3, w2, w1 = w4, w3, w2, w1, w
+    for i in range(n):              # the new states, the first's inputs read first
+        x = y[i]
+        ai = a0 * (x - u[i]) - a2 * v[i] - a3 * a[i]
+        vi = v[i] + dt * ((1.0 - gam) * a[i] + gam * ai)
+        x2 = y2[i]
+        ai2 = a0 * (x2 - u2[i]) - a2 * v2[i] - a3 * a2s[i]
+        vi2 = v2[i] + dt * ((1.0 - gam) * a2s[i] + gam * ai2)
+        vo[i] = vi
+        ao[i] = ai
+        uo[i] = x
+        vo2[i] = vi2
+        ao2[i] = ai2
+        uo2[i] = x2
