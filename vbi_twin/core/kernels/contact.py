@@ -8,12 +8,15 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from vbi_twin.core.jit import kernel
+from vbi_twin.core.kernels.borrow import borrow
 
 from vbi_twin.core.kernels.operators import operator, sample
 from vbi_twin.core.kernels.road import settled_road
 from vbi_twin.core.kernels.tyre import tyre_axle_step
-from vbi_twin.core.vehicle_models.kernel import GROUP, group_step
+from vbi_twin.core.vehicle_models.kernel import GROUP, group_step, work_size
 
 
 @kernel
@@ -188,46 +191,70 @@ def vehicle_step(veh, z, surf, nm, f, z_out):
         the surface ``(s, ds/dt, d2s/dt2)``.
 
     """
-    a0, a1, a2, a3, a4, a5, dt, gam = nm[0], nm[1], nm[2], nm[3], nm[4], nm[5], nm[6], nm[7]
-    has_tyres = veh.shape[1] > 6
-    wide = z_out.shape[1] >= 6
     rigid = veh.shape[1] > GROUP
     for j in range(veh.shape[0]):
         if rigid and veh[j, GROUP] > 0.0:
             if veh[j, GROUP + 1] == 0.0:
-                group_step(veh, z, surf, nm, f, z_out, j)
+                group_step(veh, z, surf, nm, f, z_out, j, np.zeros(work_size(veh)))
             continue
-        mv = veh[j, 0]
-        mw = veh[j, 1]
-        kv = veh[j, 2]
-        cv = veh[j, 3]
-        if veh[j, 4] <= 0.0:
-            f[j] = veh[j, 5]
-            for c in range(min(z.shape[1], z_out.shape[1])):
-                z_out[j, c] = z[j, c]
+        _axle_step(veh, z, surf, nm, f, z_out, j)
+
+
+@kernel
+def vehicle_step_in(veh, z, surf, nm, f, z_out, work):
+    """
+    :func:`vehicle_step` on the scratch ``work`` of the rigid-body vehicles, the same numbers.
+
+    ``work`` (float, at least :func:`~vbi_twin.core.vehicle_models.kernel.work_size` of
+    ``veh`` entries) is allocated once for the steps of a run.
+    """
+    veh, z, surf, nm, f, z_out = (borrow(veh), borrow(z), borrow(surf), borrow(nm), borrow(f),
+                                  borrow(z_out))
+    work = borrow(work)
+    rigid = veh.shape[1] > GROUP
+    for j in range(veh.shape[0]):
+        if rigid and veh[j, GROUP] > 0.0:
+            if veh[j, GROUP + 1] == 0.0:
+                group_step(veh, z, surf, nm, f, z_out, j, work)
             continue
-        if has_tyres and veh[j, 6] > 0.0:
-            if z.shape[1] < 6 or z_out.shape[1] < 6:
-                raise ValueError('an axle on a tyre needs the wheel state: z of 6 columns')
-            f[j] = tyre_axle_step(veh, z, j, surf[j, 0], surf[j, 1], nm, z_out)
-            continue
-        zj = z[j, 0]
-        vj = z[j, 1]
-        aj = z[j, 2]
-        keff = kv + a0 * mv + a1 * cv
-        rhs = (kv * surf[j, 0] + cv * surf[j, 1] + mv * (a0 * zj + a2 * vj + a3 * aj)
-               + cv * (a1 * zj + a4 * vj + a5 * aj))
-        z1 = rhs / keff
-        acc1 = a0 * (z1 - zj) - a2 * vj - a3 * aj
-        vel1 = vj + dt * ((1.0 - gam) * aj + gam * acc1)
-        z_out[j, 0] = z1
-        z_out[j, 1] = vel1
-        z_out[j, 2] = acc1
-        f[j] = veh[j, 5] + mv * acc1 + mw * surf[j, 2]
-        if wide:
-            z_out[j, 3] = surf[j, 0]
-            z_out[j, 4] = surf[j, 1]
-            z_out[j, 5] = surf[j, 2]
+        _axle_step(veh, z, surf, nm, f, z_out, j)
+
+
+@kernel(inline=True)
+def _axle_step(veh, z, surf, nm, f, z_out, j):
+    """Advance the sprung mass of axle row ``j`` (:func:`vehicle_step`)."""
+    a0, a1, a2, a3, a4, a5, dt, gam = nm[0], nm[1], nm[2], nm[3], nm[4], nm[5], nm[6], nm[7]
+    mv = veh[j, 0]
+    mw = veh[j, 1]
+    kv = veh[j, 2]
+    cv = veh[j, 3]
+    if veh[j, 4] <= 0.0:
+        f[j] = veh[j, 5]
+        for c in range(min(z.shape[1], z_out.shape[1])):
+            z_out[j, c] = z[j, c]
+        return
+    if veh.shape[1] > 6 and veh[j, 6] > 0.0:
+        if z.shape[1] < 6 or z_out.shape[1] < 6:
+            raise ValueError('an axle on a tyre needs the wheel state: z of 6 columns')
+        f[j] = tyre_axle_step(veh, z, j, surf[j, 0], surf[j, 1], nm, z_out)
+        return
+    zj = z[j, 0]
+    vj = z[j, 1]
+    aj = z[j, 2]
+    keff = kv + a0 * mv + a1 * cv
+    rhs = (kv * surf[j, 0] + cv * surf[j, 1] + mv * (a0 * zj + a2 * vj + a3 * aj)
+           + cv * (a1 * zj + a4 * vj + a5 * aj))
+    z1 = rhs / keff
+    acc1 = a0 * (z1 - zj) - a2 * vj - a3 * aj
+    vel1 = vj + dt * ((1.0 - gam) * aj + gam * acc1)
+    z_out[j, 0] = z1
+    z_out[j, 1] = vel1
+    z_out[j, 2] = acc1
+    f[j] = veh[j, 5] + mv * acc1 + mw * surf[j, 2]
+    if z_out.shape[1] >= 6:
+        z_out[j, 3] = surf[j, 0]
+        z_out[j, 4] = surf[j, 1]
+        z_out[j, 5] = surf[j, 2]
 
 
 @kernel

@@ -4,9 +4,11 @@ The coupled time-step loops: the staggered/iterated scheme and the block scheme.
 :func:`run_steps` runs the staggered (or iterated) coupling in one compiled loop;
 :func:`run_block_steps` the block coupling from its three parts, which the bridge and the
 truck nodes run across processes: :func:`predict_surfaces`, :func:`vehicle_steps` and
-:func:`structure_steps`.  Array conventions of :mod:`vbi_twin.core.kernels`.  The vehicle
-step (:func:`~vbi_twin.core.kernels.contact.vehicle_step`) advances the sprung-mass axles and
-the rigid-body vehicles (:mod:`vbi_twin.core.vehicle_models.kernel`) alike.
+:func:`structure_steps` (its loop: :func:`~.block_loop.block_loop`).  Array conventions of
+:mod:`vbi_twin.core.kernels`.  The vehicle step
+(:func:`~vbi_twin.core.kernels.contact.vehicle_step`) advances the sprung-mass axles and the
+rigid-body vehicles (:mod:`vbi_twin.core.vehicle_models.kernel`) alike; the loops call it on
+scratch allocated once per run (:func:`~vbi_twin.core.kernels.contact.vehicle_step_in`).
 """
 
 from __future__ import annotations
@@ -17,44 +19,13 @@ import numpy as np
 
 from vbi_twin.core.jit import kernel
 
-from vbi_twin.core.kernels.contact import kinematics, surface, vehicle_step
+from vbi_twin.core.kernels.block_loop import _record, block_loop
+from vbi_twin.core.kernels.contact import kinematics, surface, vehicle_step_in
 from vbi_twin.core.kernels.coupled_parts import load_step, order0_weights, predict_pass
 from vbi_twin.core.kernels.newmark_rows import band_columns, damped, rhs_of
 from vbi_twin.core.kernels.operators import MAXW
 from vbi_twin.core.kernels.tyre import tyred
-
-
-@kernel
-def _record(rec_n, rec_d, rec_w, u, out):
-    """Fill ``out[n_rec]`` with the recorded responses (:func:`record_operators`) of ``u``."""
-    for p in range(rec_n.shape[0]):
-        acc = 0.0
-        for i in range(rec_n[p]):
-            acc += rec_w[p, i] * u[rec_d[p, i]]
-        out[p] = acc
-
-
-@kernel
-def _store_step(row, u, x, f, z, w, out_x, out_f, out_z, out_s, rec_n, rec_d, rec_w, out_rec):
-    """
-    Copy one step of a block to the outputs' ``row``; return whether it is finite.
-
-    ``u`` the structure's displacements, ``x``, ``f``, ``z``, ``w`` the axles' positions,
-    contact forces, vehicle states and surfaces of the step.
-    """
-    finite = True
-    for i in range(u.shape[0]):
-        if not math.isfinite(u[i]):
-            finite = False
-    for i in range(x.shape[0]):
-        out_x[row, i] = x[i]
-        out_f[row, i] = f[i]
-        out_z[row, i] = z[i]
-        out_s[row, i] = w[i]
-        if not math.isfinite(f[i]):
-            finite = False
-    _record(rec_n, rec_d, rec_w, u, out_rec[row])
-    return finite
+from vbi_twin.core.vehicle_models.kernel import work_size
 
 
 @kernel
@@ -126,14 +97,14 @@ def run_steps(geo, edofs, prof, amp, wn, ph, kinks, mt, ct, ut, nm, veh, kin, u,
                   u, v, a, z, k0, n_steps, iterate, tol, max_iter, rec_n, rec_d, rec_w, out_x,
                   out_f, out_z, out_s, out_rec, x, xdot, np.zeros(nax), np.zeros((1, nax, 4)),
                   np.zeros(nax), np.zeros(nax), np.zeros((nax, z.shape[1])), *weights,
-                  *vectors, *small)
+                  *vectors, *small, np.zeros(work_size(veh)))
 
 
 @kernel
 def _steps(geo, edofs, prof, amp, wn, ph, kinks, mb, cb, cflag, ut, nm, veh, kin, u, v, a, z,
            k0, n_steps, iterate, tol, max_iter, rec_n, rec_d, rec_w, out_x, out_f, out_z,
            out_s, out_rec, xs, xds, xprev, surfs, f, fold, z1, d0, w0, c0, u1, v1, a1, load,
-           y, tmp, tmp2, rc, ru, ops_d, ops_w, cnt, ds, dw, buf, buf2):
+           y, tmp, tmp2, rc, ru, ops_d, ops_w, cnt, ds, dw, buf, buf2, work):
     """Run the loop of :func:`run_steps` on its scratch (weights of one step)."""
     n = u.shape[0]
     nax = veh.shape[0]
@@ -155,7 +126,7 @@ def _steps(geo, edofs, prof, amp, wn, ph, kinks, mb, cb, cflag, ut, nm, veh, kin
             else:
                 surface(geo, edofs, prof, amp, wn, ph, kinks, u1, v1, a1, x, xdot, xprev, dt,
                         surf, ds, dw, buf, buf2)
-            vehicle_step(veh, z, surf, nm, f, z1)
+            vehicle_step_in(veh, z, surf, nm, f, z1, work)
             if iterate:
                 load_step(mb, cb, cflag, ut, nm, u, v, a, ru, d0[0], w0[0], c0[0], f, load, u1,
                           v1, a1, rc, y, tmp, tmp2, False)
@@ -266,8 +237,9 @@ def _vehicle_block(veh, z, surfs, nm, fs, out_z, out_w):
     nax = veh.shape[0]
     nz = z.shape[1]
     z1 = np.zeros((nax, nz))
+    work = np.zeros(work_size(veh))
     for j in range(surfs.shape[0]):
-        vehicle_step(veh, z, surfs[j], nm, fs[j], z1)
+        vehicle_step_in(veh, z, surfs[j], nm, fs[j], z1, work)
         for i in range(nax):
             for c in range(nz):
                 z[i, c] = z1[i, c]
@@ -315,48 +287,8 @@ def run_block_steps(geo, edofs, prof, amp, wn, ph, kinks, mt, ct, ut, nm, veh, k
     steps = (np.zeros((block, nax)), np.zeros((block, nax)), np.zeros((block, nax, 4)),
              np.zeros((block, nax)), np.zeros((block, nax)), np.zeros((block, nax)))
     mb, cb = _bands(mt, ct)
-    return _blocks(geo, edofs, prof, amp, wn, ph, kinks, mb, cb, damped(ct), ut, nm, veh, kin,
-                   u, v, a, z, f_hold, k0, n_steps, block, rec_n, rec_d, rec_w, out_x, out_f,
-                   out_z, out_s, out_rec, *steps, np.zeros(nax), np.zeros(nax),
-                   np.zeros((nax, z.shape[1])), *weights, *vectors, *small)
-
-
-@kernel
-def _blocks(geo, edofs, prof, amp, wn, ph, kinks, mb, cb, cflag, ut, nm, veh, kin, u, v, a, z,
-            f_hold, k0, n_steps, block, rec_n, rec_d, rec_w, out_x, out_f, out_z, out_s,
-            out_rec, xs, xds, surfs, fs, zs, ws, xprev, xdot, z1, d0, w0, c0, uc, vc, ac, load,
-            y, tmp, tmp2, rc, ru, ops_d, ops_w, cnt, ds, dw, buf, buf2):
-    """Run the loop of :func:`run_block_steps` on its scratch."""
-    nax = veh.shape[0]
-    nz = z.shape[1]
-    dt = nm[6]
-    exchanges = 0
-    rhs_of(mb, cb, cflag, nm, u, v, a, ru, tmp, tmp2)
-    kinematics(kin, k0 * dt, xprev, xdot)
-    k = 0
-    while k < n_steps:
-        m = min(block, n_steps - k)
-        for j in range(m):
-            kinematics(kin, (k0 + k + j + 1) * dt, xs[j], xds[j])
-        predict_pass(geo, edofs, prof, amp, wn, ph, kinks, mb, cb, cflag, ut, nm, u, v, a, ru,
-                     xs[:m], xds[:m], xprev, f_hold, surfs[:m], d0, w0, c0, uc, vc, ac, load, y,
-                     tmp, tmp2, rc, ops_d, ops_w, cnt, ds, dw, buf, buf2)
-        exchanges += 1
-        for j in range(m):
-            vehicle_step(veh, z, surfs[j], nm, fs[j], z1)
-            for i in range(nax):
-                for c in range(nz):
-                    z[i, c] = z1[i, c]
-                zs[j, i] = z1[i, 0]
-                ws[j, i] = z1[i, 3] if tyred(veh, i) else surfs[j, i, 0]
-        for j in range(m):
-            load_step(mb, cb, cflag, ut, nm, u, v, a, ru, d0[j], w0[j], c0[j], fs[j], load, u,
-                      v, a, ru, y, tmp, tmp2, True)
-            if not _store_step(k + j, u, xs[j], fs[j], zs[j], ws[j], out_x, out_f, out_z,
-                               out_s, rec_n, rec_d, rec_w, out_rec):
-                return k + j + 1, exchanges
-        for i in range(nax):
-            xprev[i] = xs[m - 1, i]
-            f_hold[i] = fs[m - 1, i]
-        k += m
-    return n_steps, exchanges
+    return block_loop(geo, edofs, prof, amp, wn, ph, kinks, mb, cb, damped(ct), ut, nm, veh,
+                      kin, u, v, a, z, f_hold, k0, n_steps, block, rec_n, rec_d, rec_w, out_x,
+                      out_f, out_z, out_s, out_rec, *steps, np.zeros(nax), np.zeros(nax),
+                      np.zeros((nax, z.shape[1])), *weights, *vectors, *small, np.zeros(n),
+                      np.zeros(n), np.zeros(work_size(veh)))

@@ -16,10 +16,12 @@ import numpy as np
 
 from vbi_twin.core.jit import kernel
 from vbi_twin.core.kernels.banded import predict, structure_step
-from vbi_twin.core.kernels.contact import kinematics, surface, vehicle_step
-from vbi_twin.core.kernels.coupled_loops import _record, _store_step, _vehicle_block
+from vbi_twin.core.kernels.contact import kinematics, surface, vehicle_step_in
+from vbi_twin.core.kernels.block_loop import _record, _store_step
+from vbi_twin.core.kernels.coupled_loops import _vehicle_block
 from vbi_twin.core.kernels.operators import scatter
 from vbi_twin.core.kernels.tyre import tyred
+from vbi_twin.core.vehicle_models.kernel import work_size
 from vbi_twin.core.kernels.tensionless import (
     contact_lengths, contact_load, contact_step, tl_scratch)
 
@@ -151,6 +153,7 @@ def tl_run_steps(geo, edofs, prof, amp, wn, ph, kinks, tl, st, nm, veh, kin, u, 
     surf = np.zeros((nax, 4))
     f, fold = np.zeros(nax), np.zeros(nax)
     z1 = np.zeros((nax, z.shape[1]))
+    work = np.zeros(work_size(veh))
     dt = nm[6]
     total = 0
     kinematics(kin, k0 * dt, xprev, xdot)
@@ -165,7 +168,7 @@ def tl_run_steps(geo, edofs, prof, amp, wn, ph, kinks, tl, st, nm, veh, kin, u, 
             else:
                 surface(geo, edofs, prof, amp, wn, ph, kinks, u1, v1, a1, x, xdot, xprev, dt,
                         surf, dofs, wts, buf, buf2)
-            vehicle_step(veh, z, surf, nm, f, z1)
+            vehicle_step_in(veh, z, surf, nm, f, z1, work)
             for i in range(n):
                 load[i] = 0.0
             scatter(geo, edofs, prof[4], x, f, load, dofs, wts, buf, buf2)

@@ -29,8 +29,6 @@ system at its front row, as an axle's suspension (over a wheel on a tyre, or on 
 
 from __future__ import annotations
 
-import numpy as np
-
 from vbi_twin.core.jit import kernel
 from vbi_twin.core.vehicle_models import beam_kernel
 from vbi_twin.core.vehicle_models.beam_kernel import AP_COL, BEAM
@@ -48,7 +46,25 @@ WIDE_COLUMNS = AP_COL + NF_MAX
 
 
 @kernel
-def group_step(veh, z, surf, nm, f, z_out, j0):
+def work_size(veh):
+    """
+    Return the scratch entries :func:`group_step` needs for the rigid-body vehicles of ``veh``.
+
+    The largest vehicle's (0 without one): per vehicle of ``n`` axle rows and ``nf`` free
+    coordinates ``6 nf + nf (nf + 1) + 5 n``.
+    """
+    size = 0
+    if veh.shape[1] > GROUP:
+        for j in range(veh.shape[0]):
+            if veh[j, GROUP] > 0.0 and veh[j, GROUP + 1] == 0.0:
+                n = int(veh[j, GROUP + 2])
+                nf = int(veh[j, GROUP + 3])
+                size = max(size, 6 * nf + nf * (nf + 1) + 5 * n)
+    return size
+
+
+@kernel
+def group_step(veh, z, surf, nm, f, z_out, j0, work):
     """
     Advance the rigid-body vehicle whose first axle row is ``j0`` one Newmark step.
 
@@ -56,24 +72,32 @@ def group_step(veh, z, surf, nm, f, z_out, j0):
     ``j0 + n - 1`` of ``f`` and ``z_out`` are filled (module docstring).  Axles on a tyre
     (``k_t > 0``) have their wheel as a degree of freedom with unilateral contact, condensed
     onto the bodies (:func:`_wheel_terms`); the contact set is found by trying the wheels'
-    contact states until they agree with their tyre forces.
+    contact states until they agree with their tyre forces.  ``work`` is scratch of at least
+    :func:`work_size` entries, allocated once by the caller for its steps
+    (:func:`~vbi_twin.core.kernels.contact.vehicle_step_in` passes ``borrow``-ed views, on
+    which the calls and views of the step update no reference counts).
     """
     a0, a1, a2, a3, a4, a5, dt, gam = nm[0], nm[1], nm[2], nm[3], nm[4], nm[5], nm[6], nm[7]
     n = int(veh[j0, GROUP + 2])
     nf = int(veh[j0, GROUP + 3])
     has_tyres = veh.shape[1] > 6
-    # one scratch allocation: q, q1 (3, nf), the augmented matrix (nf, nf + 1), per axle
-    # the velocity history, the contact state, the condensed stiffness and load, y1
+    # q, q1 (3, nf), the augmented matrix (nf, nf + 1), per axle the velocity history, the
+    # contact state, the condensed stiffness and load, y1
     o = 6 * nf + nf * (nf + 1)
-    buf = np.zeros(o + 5 * n)
-    q = buf[:3 * nf].reshape((3, nf))
-    q1 = buf[3 * nf:6 * nf].reshape((3, nf))
-    mat = buf[6 * nf:o].reshape((nf, nf + 1))
-    qy = buf[o:o + n]
-    on = buf[o + n:o + 2 * n]
-    ke = buf[o + 2 * n:o + 3 * n]
-    load = buf[o + 3 * n:o + 4 * n]
-    y1 = buf[o + 4 * n:o + 5 * n]
+    if work.shape[0] < o + 5 * n:
+        raise ValueError('group_step: the scratch is shorter than work_size(veh)')
+    q = work[:3 * nf].reshape((3, nf))
+    q1 = work[3 * nf:6 * nf].reshape((3, nf))
+    mat = work[6 * nf:o].reshape((nf, nf + 1))
+    qy = work[o:o + n]
+    on = work[o + n:o + 2 * n]
+    ke = work[o + 2 * n:o + 3 * n]
+    load = work[o + 3 * n:o + 4 * n]
+    y1 = work[o + 4 * n:o + 5 * n]
+    for i in range(3 * nf):     # the sums start from zero
+        work[i] = 0.0
+    for r in range(n):
+        qy[r] = 0.0
     for r in range(n):
         on[r] = 1.0
     for r in range(n):
