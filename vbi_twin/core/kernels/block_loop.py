@@ -60,6 +60,23 @@ def _store_step(row, u, x, f, z, w, out_x, out_f, out_z, out_s, rec_n, rec_d, re
     return finite
 
 
+@kernel(inline=True)
+def vehicle_advance(veh, z, surf, nm, f, z1, work, out_z, out_w):
+    """
+    Take one vehicle step from ``z`` (updated in place) on ``surf``, the forces into ``f``.
+
+    :func:`~vbi_twin.core.kernels.contact.vehicle_step_in` into the scratch ``z1``, then
+    ``out_z``, ``out_w`` (float[n_axles]) get the body displacements and the wheels (the
+    surface for an axle without a tyre), m.
+    """
+    vehicle_step_in(veh, z, surf, nm, f, z1, work)
+    for i in range(veh.shape[0]):
+        for c in range(z.shape[1]):
+            z[i, c] = z1[i, c]
+        out_z[i] = z1[i, 0]
+        out_w[i] = z1[i, 3] if tyred(veh, i) else surf[i, 0]
+
+
 @kernel
 def block_loop(geo, edofs, prof, amp, wn, ph, kinks, mb, cb, cflag, ut, nm, veh, kin, u, v, a,
                z, f_hold, k0, n_steps, block, rec_n, rec_d, rec_w, out_x, out_f, out_z, out_s,
@@ -90,7 +107,6 @@ def block_loop(geo, edofs, prof, amp, wn, ph, kinks, mb, cb, cflag, ut, nm, veh,
                                  borrow(dw))
     buf, buf2 = borrow(buf), borrow(buf2)
     nax = veh.shape[0]
-    nz = z.shape[1]
     n = u.shape[0]
     dt = nm[6]
     exchanges = 0
@@ -109,12 +125,7 @@ def block_loop(geo, edofs, prof, amp, wn, ph, kinks, mb, cb, cflag, ut, nm, veh,
             axle_surfaces(geo, edofs, prof, amp, wn, ph, kinks, su.reshape((n, 1)),
                           sv.reshape((n, 1)), sa.reshape((n, 1)), 0, xs[j], xds[j], xp, dt,
                           surfs[j], d0[j], w0[j], c0[j], ops_d, ops_w, cnt, ds, dw, buf, buf2)
-            vehicle_step_in(veh, z, surfs[j], nm, fs[j], z1, work)
-            for i in range(nax):
-                for c in range(nz):
-                    z[i, c] = z1[i, c]
-                zs[j, i] = z1[i, 0]
-                ws[j, i] = z1[i, 3] if tyred(veh, i) else surfs[j, i, 0]
+            vehicle_advance(veh, z, surfs[j], nm, fs[j], z1, work, zs[j], ws[j])
             if bad >= 0:        # the vehicles finish the block, as the nodes' parts do
                 if j + 1 < m:
                     load_step(mb, cb, cflag, ut, nm, su, sv, sa, rs, d0[j], w0[j], c0[j],

@@ -19,7 +19,7 @@ import numpy as np
 
 from vbi_twin.core.jit import kernel
 
-from vbi_twin.core.kernels.block_loop import _record, block_loop
+from vbi_twin.core.kernels.block_loop import _record, block_loop, vehicle_advance
 from vbi_twin.core.kernels.contact import kinematics, surface, vehicle_step_in
 from vbi_twin.core.kernels.coupled_parts import load_step, order0_weights, predict_pass
 from vbi_twin.core.kernels.newmark_rows import band_columns, damped, rhs_of
@@ -234,17 +234,10 @@ def structure_steps(geo, edofs, patch, mt, ct, ut, nm, u, v, a, xs, fs, out_u, o
 @kernel
 def _vehicle_block(veh, z, surfs, nm, fs, out_z, out_w):
     """:func:`vehicle_steps`, also filling ``out_w`` (K, n_axles) with the wheels (m)."""
-    nax = veh.shape[0]
-    nz = z.shape[1]
-    z1 = np.zeros((nax, nz))
+    z1 = np.zeros((veh.shape[0], z.shape[1]))
     work = np.zeros(work_size(veh))
     for j in range(surfs.shape[0]):
-        vehicle_step_in(veh, z, surfs[j], nm, fs[j], z1, work)
-        for i in range(nax):
-            for c in range(nz):
-                z[i, c] = z1[i, c]
-            out_z[j, i] = z1[i, 0]
-            out_w[j, i] = z1[i, 3] if tyred(veh, i) else surfs[j, i, 0]
+        vehicle_advance(veh, z, surfs[j], nm, fs[j], z1, work, out_z[j], out_w[j])
 
 
 @kernel
