@@ -238,3 +238,31 @@ def test_node_kernels_equal_the_block_loop():
     assert np.array_equal(np.vstack(forces), ref['f'])
     for got, want in zip((u, v, a, z, f_hold), final):
         assert np.array_equal(got, want)
+
+
+def test_the_vehicle_step_on_scratch_equals_the_allocating_one():
+    """vehicle_step_in (scratch once per run) gives vehicle_step's numbers; short scratch fails."""
+    from vbi_twin.core.kernels.contact import vehicle_step_in
+    from vbi_twin.core.vehicle_models.kernel import work_size
+    from vbi_twin.io.config_files import load_config
+    beams = ['vehicles.0.model=rigid_truck', 'vehicles.0.beam_axles=[1,2]',
+             'vehicles.0.beam_masses=[800]', 'vehicles.0.beam_inertias=[300]', 'solver.tyres=true']
+    for case in (beams, ['vehicles.0.model=tractor_semitrailer'], []):
+        model = build_model(load_config(None, case))
+        common = kernel_args(model.structure, model.profile, model.fleet, ())
+        veh, nm = common[11], common[10]
+        rng = np.random.default_rng(7)
+        z = rng.standard_normal((veh.shape[0], 6)) * 1e-3
+        work = np.full(work_size(veh), np.nan)          # leftovers must not leak in
+        assert (work.size > 0) == bool(case)
+        for _ in range(3):
+            surf = rng.standard_normal((veh.shape[0], 4)) * 1e-3
+            f, z1 = np.zeros(veh.shape[0]), np.zeros_like(z)
+            f2, z2 = np.zeros(veh.shape[0]), np.zeros_like(z)
+            kernels.vehicle_step(veh, z, surf, nm, f, z1)
+            vehicle_step_in(veh, z, surf, nm, f2, z2, work)
+            assert np.array_equal(f, f2) and np.array_equal(z1, z2)
+            z = z1
+        if work.size:
+            with pytest.raises(ValueError, match='scratch'):
+                vehicle_step_in(veh, z, surf, nm, f2, z2, work[:-1].copy())
