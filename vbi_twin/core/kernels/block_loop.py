@@ -61,6 +61,13 @@ def _store_step(row, u, x, f, z, w, out_x, out_f, out_z, out_s, rec_n, rec_d, re
 
 
 @kernel(inline=True)
+def block_kinematics(kin, k, m, dt, xs, xds):
+    """Fill ``xs[j]``, ``xds[j]`` with the axle positions and velocities at steps ``k + j + 1``."""
+    for j in range(m):
+        kinematics(kin, (k + j + 1) * dt, xs[j], xds[j])
+
+
+@kernel(inline=True)
 def vehicle_advance(veh, z, surf, nm, f, z1, work, out_z, out_w):
     """
     Take one vehicle step from ``z`` (updated in place) on ``surf``, the forces into ``f``.
@@ -115,8 +122,7 @@ def block_loop(geo, edofs, prof, amp, wn, ph, kinks, mb, cb, cflag, ut, nm, veh,
     k = 0
     while k < n_steps:
         m = min(block, n_steps - k)
-        for j in range(m):
-            kinematics(kin, (k0 + k + j + 1) * dt, xs[j], xds[j])
+        block_kinematics(kin, k0 + k, m, dt, xs, xds)
         exchanges += 1
         su, sv, sa, rs = u, v, a, ru        # the predicted state of step j
         bad = -1                            # the first step found non-finite

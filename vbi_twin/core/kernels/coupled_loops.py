@@ -266,16 +266,10 @@ def run_block_steps(geo, edofs, prof, amp, wn, ph, kinks, mt, ct, ut, nm, veh, k
     forces of the block's last step.  This is the sequence the bridge and truck nodes run
     across processes with one round trip per block.  ``block = 1`` is the staggered scheme of
     :func:`run_steps`.  Arguments as :func:`run_steps`; ``f_hold`` (N, updated in place)
-    starts as the static axle loads.
-
-    Returns
-    -------
-    (steps_done, exchanges) : tuple of int
-        ``steps_done < n_steps`` when the state became non-finite.
-
+    starts as the static axle loads.  Returns ``(steps_done, exchanges)`` as
+    :func:`run_steps` does, the exchanges being the blocks run.
     """
-    n = u.shape[0]
-    nax = veh.shape[0]
+    n, nax = u.shape[0], veh.shape[0]
     weights, vectors, small = _pass_scratch(n, block, nax)
     steps = (np.zeros((block, nax)), np.zeros((block, nax)), np.zeros((block, nax, 4)),
              np.zeros((block, nax)), np.zeros((block, nax)), np.zeros((block, nax)))

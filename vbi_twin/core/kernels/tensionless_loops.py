@@ -17,7 +17,7 @@ import numpy as np
 from vbi_twin.core.jit import kernel
 from vbi_twin.core.kernels.banded import predict, structure_step
 from vbi_twin.core.kernels.contact import kinematics, surface, vehicle_step_in
-from vbi_twin.core.kernels.block_loop import _record, _store_step
+from vbi_twin.core.kernels.block_loop import _record, _store_step, block_kinematics
 from vbi_twin.core.kernels.coupled_loops import _vehicle_block
 from vbi_twin.core.kernels.operators import scatter
 from vbi_twin.core.kernels.tyre import tyred
@@ -110,8 +110,7 @@ def tl_run_block_steps(geo, edofs, prof, amp, wn, ph, kinks, tl, st, nm, veh, ki
     k = 0
     while k < n_steps:
         m = min(block, n_steps - k)
-        for j in range(m):
-            kinematics(kin, (k0 + k + j + 1) * dt, xs[j], xds[j])
+        block_kinematics(kin, k0 + k, m, dt, xs, xds)
         tl_predict_surfaces(geo, edofs, prof, amp, wn, ph, kinks, tl, st, nm, u, v, a,
                             xs[:m], xds[:m], xprev, f_hold, surfs[:m], sc)
         exchanges += 1
