@@ -16,10 +16,12 @@ import numpy as np
 
 from vbi_twin.core.jit import kernel
 from vbi_twin.core.kernels.banded import predict, structure_step
-from vbi_twin.core.kernels.contact import kinematics, surface, vehicle_step
-from vbi_twin.core.kernels.coupled_loops import _record, _store_step, _vehicle_block
+from vbi_twin.core.kernels.contact import kinematics, surface, vehicle_step_in
+from vbi_twin.core.kernels.block_loop import _record, _store_step, block_kinematics
+from vbi_twin.core.kernels.coupled_loops import _vehicle_block
 from vbi_twin.core.kernels.operators import scatter
 from vbi_twin.core.kernels.tyre import tyred
+from vbi_twin.core.vehicle_models.kernel import work_size
 from vbi_twin.core.kernels.tensionless import (
     contact_lengths, contact_load, contact_step, tl_scratch)
 
@@ -108,8 +110,7 @@ def tl_run_block_steps(geo, edofs, prof, amp, wn, ph, kinks, tl, st, nm, veh, ki
     k = 0
     while k < n_steps:
         m = min(block, n_steps - k)
-        for j in range(m):
-            kinematics(kin, (k0 + k + j + 1) * dt, xs[j], xds[j])
+        block_kinematics(kin, k0 + k, m, dt, xs, xds)
         tl_predict_surfaces(geo, edofs, prof, amp, wn, ph, kinks, tl, st, nm, u, v, a,
                             xs[:m], xds[:m], xprev, f_hold, surfs[:m], sc)
         exchanges += 1
@@ -151,6 +152,7 @@ def tl_run_steps(geo, edofs, prof, amp, wn, ph, kinks, tl, st, nm, veh, kin, u, 
     surf = np.zeros((nax, 4))
     f, fold = np.zeros(nax), np.zeros(nax)
     z1 = np.zeros((nax, z.shape[1]))
+    work = np.zeros(work_size(veh))
     dt = nm[6]
     total = 0
     kinematics(kin, k0 * dt, xprev, xdot)
@@ -165,7 +167,7 @@ def tl_run_steps(geo, edofs, prof, amp, wn, ph, kinks, tl, st, nm, veh, kin, u, 
             else:
                 surface(geo, edofs, prof, amp, wn, ph, kinks, u1, v1, a1, x, xdot, xprev, dt,
                         surf, dofs, wts, buf, buf2)
-            vehicle_step(veh, z, surf, nm, f, z1)
+            vehicle_step_in(veh, z, surf, nm, f, z1, work)
             for i in range(n):
                 load[i] = 0.0
             scatter(geo, edofs, prof[4], x, f, load, dofs, wts, buf, buf2)
