@@ -26,147 +26,12 @@ import numpy as np
 from vbi_twin.core.jit import kernel
 
 from vbi_twin.core.kernels.batched_contact import axle_surfaces, scatter_weights
+from vbi_twin.core.kernels.batched_newmark import chunk_scratch_size, step_columns, W
 from vbi_twin.core.kernels.borrow import borrow
 from vbi_twin.core.kernels.contact import kinematics, vehicle_step
 from vbi_twin.core.kernels.coupled_loops import _record
 from vbi_twin.core.kernels.newmark_rows import damped
 from vbi_twin.core.kernels.operators import MAXW
-
-
-@kernel
-def band_matvec2_batch(mt, ct, cflag, x1, x2, y, nb, load):
-    """
-    :func:`~.banded.band_matvec2` on the first ``nb`` columns of ``x1``, ``x2``, ``y``, plus load.
-
-    Row by row: each ``y[r]`` is summed in the order :func:`~.banded.band_matvec2` adds to
-    it (the diagonal, the row's lower band, then the upper band of the columns
-    ``r + 1 .. r + 5`` one by one), so the numbers are the same bit for bit, and each entry
-    of ``y`` is written once; then ``load[r]`` is added to the row (as
-    :func:`~.banded.structure_step` adds the load to the product) and zeroed.  ``cflag``
-    false (``C = 0``) skips the products with ``C``, which add only signed zeros.
-    """
-    n = x1.shape[0]
-    for r in range(n):
-        yr, lr = y[r], load[r]
-        m5, c5 = mt[r, 5], ct[r, 5]
-        if r >= 5:
-            m0, m1, m2, m3, m4 = mt[r, 0], mt[r, 1], mt[r, 2], mt[r, 3], mt[r, 4]
-            c0, c1, c2, c3, c4 = ct[r, 0], ct[r, 1], ct[r, 2], ct[r, 3], ct[r, 4]
-            xa, xb, xc, xd, xe, xf = x1[r - 5], x1[r - 4], x1[r - 3], x1[r - 2], x1[r - 1], x1[r]
-            if cflag:
-                wa, wb, wc, wd, we, wf = (x2[r - 5], x2[r - 4], x2[r - 3], x2[r - 2], x2[r - 1],
-                                          x2[r])
-                for b in range(nb):
-                    yr[b] = ((m5 * xf[b] + c5 * wf[b])
-                             + (m0 * xa[b] + m1 * xb[b] + m2 * xc[b] + m3 * xd[b] + m4 * xe[b]
-                                + c0 * wa[b] + c1 * wb[b] + c2 * wc[b] + c3 * wd[b]
-                                + c4 * we[b]))
-            else:
-                for b in range(nb):
-                    yr[b] = (m5 * xf[b]
-                             + (m0 * xa[b] + m1 * xb[b] + m2 * xc[b] + m3 * xd[b] + m4 * xe[b]))
-        else:
-            for b in range(nb):
-                yr[b] = m5 * x1[r, b] + c5 * x2[r, b] if cflag else m5 * x1[r, b]
-            for i in range(0, r):
-                mij = mt[r, 5 + i - r]
-                cij = ct[r, 5 + i - r]
-                for b in range(nb):
-                    if cflag:
-                        yr[b] += mij * x1[i, b] + cij * x2[i, b]
-                    else:
-                        yr[b] += mij * x1[i, b]
-        if r + 5 < n:
-            p1, q1 = mt[r + 1, 4], ct[r + 1, 4]
-            p2, q2 = mt[r + 2, 3], ct[r + 2, 3]
-            p3, q3 = mt[r + 3, 2], ct[r + 3, 2]
-            p4, q4 = mt[r + 4, 1], ct[r + 4, 1]
-            p5, q5 = mt[r + 5, 0], ct[r + 5, 0]
-            xa, xb, xc, xd, xe = x1[r + 1], x1[r + 2], x1[r + 3], x1[r + 4], x1[r + 5]
-            if cflag:
-                wa, wb, wc, wd, we = x2[r + 1], x2[r + 2], x2[r + 3], x2[r + 4], x2[r + 5]
-                for b in range(nb):
-                    yr[b] = (((((yr[b] + (p1 * xa[b] + q1 * wa[b]))
-                                + (p2 * xb[b] + q2 * wb[b]))
-                               + (p3 * xc[b] + q3 * wc[b]))
-                              + (p4 * xd[b] + q4 * wd[b]))
-                             + (p5 * xe[b] + q5 * we[b])) + lr[b]
-                    lr[b] = 0.0
-            else:
-                for b in range(nb):
-                    yr[b] = (((((yr[b] + p1 * xa[b]) + p2 * xb[b]) + p3 * xc[b]) + p4 * xd[b])
-                             + p5 * xe[b]) + lr[b]
-                    lr[b] = 0.0
-        else:
-            for k in range(r + 1, n):
-                mij = mt[k, 5 + r - k]
-                cij = ct[k, 5 + r - k]
-                for b in range(nb):
-                    if cflag:
-                        yr[b] += mij * x1[k, b] + cij * x2[k, b]
-                    else:
-                        yr[b] += mij * x1[k, b]
-            for b in range(nb):
-                yr[b] += lr[b]
-                lr[b] = 0.0
-
-
-@kernel
-def band_cho_solve_batch(ut, x, nb):
-    """:func:`~.banded.band_cho_solve` of the first ``nb`` columns of ``x`` (n, B) in place."""
-    n = x.shape[0]
-    for j in range(n):  # forward: U^T y = b
-        if j >= 5:
-            u0, u1, u2, u3, u4, d = ut[j, 0], ut[j, 1], ut[j, 2], ut[j, 3], ut[j, 4], ut[j, 5]
-            for b in range(nb):
-                x[j, b] = (x[j, b] - u0 * x[j - 5, b] - u1 * x[j - 4, b] - u2 * x[j - 3, b]
-                           - u3 * x[j - 2, b] - u4 * x[j - 1, b]) * d
-        else:
-            for b in range(nb):
-                acc = x[j, b]
-                for i in range(0, j):
-                    acc -= ut[j, 5 + i - j] * x[i, b]
-                x[j, b] = acc * ut[j, 5]
-    for i in range(n - 1, -1, -1):  # backward: U x = y
-        if i + 5 < n:
-            w1, w2, w3 = ut[i + 1, 4], ut[i + 2, 3], ut[i + 3, 2]
-            w4, w5, d = ut[i + 4, 1], ut[i + 5, 0], ut[i, 5]
-            for b in range(nb):
-                x[i, b] = (x[i, b] - w1 * x[i + 1, b] - w2 * x[i + 2, b] - w3 * x[i + 3, b]
-                           - w4 * x[i + 4, b] - w5 * x[i + 5, b]) * d
-        else:
-            for b in range(nb):
-                acc = x[i, b]
-                for j in range(i + 1, n):
-                    acc -= ut[j, 5 + i - j] * x[j, b]
-                x[i, b] = acc * ut[i, 5]
-
-
-@kernel
-def structure_step_batch(mt, ct, cflag, ut, nm, u, v, a, load, u1, v1, a1, tmp, tmp2, nb):
-    """
-    :func:`~.banded.structure_step` of the columns ``0 .. nb - 1`` of the (n, B) states.
-
-    One banded two-matrix product and one multi-right-hand-side Cholesky solve for them;
-    ``(u1, v1, a1)`` receive the new states, ``tmp``, ``tmp2`` are scratch; the columns of
-    ``load`` are zeroed once added.  ``cflag`` false (``C = 0``) skips the products with
-    ``C`` (:func:`band_matvec2_batch`).
-    """
-    a0, a1c, a2, a3, a4, a5, dt, gam = nm[0], nm[1], nm[2], nm[3], nm[4], nm[5], nm[6], nm[7]
-    n = u.shape[0]
-    for i in range(n):
-        for b in range(nb):
-            tmp[i, b] = a0 * u[i, b] + a2 * v[i, b] + a3 * a[i, b]
-    if cflag:
-        for i in range(n):
-            for b in range(nb):
-                tmp2[i, b] = a1c * u[i, b] + a4 * v[i, b] + a5 * a[i, b]
-    band_matvec2_batch(mt, ct, cflag, tmp, tmp2, u1, nb, load)
-    band_cho_solve_batch(ut, u1, nb)
-    for i in range(n):
-        for b in range(nb):
-            a1[i, b] = a0 * (u1[i, b] - u[i, b]) - a2 * v[i, b] - a3 * a[i, b]
-            v1[i, b] = v[i, b] + dt * ((1.0 - gam) * a[i, b] + gam * a1[i, b])
 
 
 @kernel
@@ -220,9 +85,9 @@ def run_batch(geo, edofs, mt, ct, ut, nm, prof, n_prof, amp, wn, ph, n_harm, kin
              np.zeros((block, nb, nmax)), np.zeros((block, nb, nmax)))
     ops = (np.zeros((block, nb, nmax, MAXW), dtype=np.int64),
            np.zeros((block, nb, nmax, MAXW)), np.zeros((block, nb, nmax), dtype=np.int64))
-    states = (np.zeros((n, nb)), np.zeros((n, nb)), np.zeros((n, nb)), np.zeros((n, nb)),
-              np.zeros((n, nb)), np.zeros((n, nb)), np.zeros((n, nb)), np.zeros((n, nb)),
-              np.zeros((n, nb)))
+    nc = chunk_scratch_size(n)
+    states = (np.zeros((n, nb)), np.zeros((n, nb)), np.zeros((n, nb)), np.zeros(nc),
+              np.zeros(nc), np.zeros(nc), np.zeros(W), np.zeros((n, nb)))
     small = (np.zeros((3, MAXW), dtype=np.int64), np.zeros((3, MAXW)),
              np.zeros(3, dtype=np.int64), np.zeros(MAXW, dtype=np.int64), np.zeros(MAXW),
              np.zeros(4), np.zeros(4))
@@ -236,8 +101,8 @@ def run_batch(geo, edofs, mt, ct, ut, nm, prof, n_prof, amp, wn, ph, n_harm, kin
 @kernel
 def _run(geo, edofs, mt, ct, ut, nm, prof, n_prof, amp, wn, ph, n_harm, kinks, n_kinks, veh,
          kin, n_axles, u, v, a, z, f_hold, n_steps, block, rec_n, rec_d, rec_w, out_x, out_f,
-         out_z, out_s, out_rec, done, xs, xds, surfs, fs, zs, ws, d0, w0, c0, uc, vc, ac, u1,
-         v1, a1, tmp, tmp2, load, ops_d, ops_w, cnt, ds, dw, buf, buf2, xprev, xdot, z1, mbs,
+         out_z, out_s, out_rec, done, xs, xds, surfs, fs, zs, ws, d0, w0, c0, u1, v1, a1, tmp,
+         tmp2, y, ck, load, ops_d, ops_w, cnt, ds, dw, buf, buf2, xprev, xdot, z1, mbs,
          live, chk):
     """Run the loop of :func:`run_batch` on borrowed views of its arrays and scratch."""
     geo, edofs, mt, ct, ut, nm = (borrow(geo), borrow(edofs), borrow(mt), borrow(ct),
@@ -250,8 +115,8 @@ def _run(geo, edofs, mt, ct, ut, nm, prof, n_prof, amp, wn, ph, n_harm, kinks, n
     out_rec = borrow(out_rec)
     xs, xds, surfs, fs = borrow(xs), borrow(xds), borrow(surfs), borrow(fs)
     zs, ws, d0, w0, c0 = borrow(zs), borrow(ws), borrow(d0), borrow(w0), borrow(c0)
-    uc, vc, ac, u1, v1, a1 = borrow(uc), borrow(vc), borrow(ac), borrow(u1), borrow(v1), borrow(a1)
-    tmp, tmp2, load = borrow(tmp), borrow(tmp2), borrow(load)
+    u1, v1, a1, tmp, tmp2 = borrow(u1), borrow(v1), borrow(a1), borrow(tmp), borrow(tmp2)
+    y, ck, load = borrow(y), borrow(ck), borrow(load)
     ops_d, ops_w, cnt, ds, dw = borrow(ops_d), borrow(ops_w), borrow(cnt), borrow(ds), borrow(dw)
     buf, buf2, xprev, xdot, z1 = borrow(buf), borrow(buf2), borrow(xprev), borrow(xdot), borrow(z1)
     n, nb = u.shape
@@ -287,15 +152,10 @@ def _run(geo, edofs, mt, ct, ut, nm, prof, n_prof, amp, wn, ph, n_harm, kinks, n
                 if j + 1 < mbs[b]:
                     scatter_weights(d0[j, b], w0[j, b], c0[j, b], f_hold[b, :na], load, b)
             ncol = _columns(mbs, j + 1)
-            if j + 1 < m and ncol > 0:
-                if j % 2 == 0:
-                    structure_step_batch(mt, ct, cflag, ut, nm, su, sv, sa, load, u1, v1, a1,
-                                         tmp, tmp2, ncol)
-                    su, sv, sa = u1, v1, a1
-                else:
-                    structure_step_batch(mt, ct, cflag, ut, nm, su, sv, sa, load, uc, vc, ac,
-                                         tmp, tmp2, ncol)
-                    su, sv, sa = uc, vc, ac
+            if j + 1 < m and ncol > 0:  # the first prediction from (u, v, a), then in place
+                step_columns(mt, ct, cflag, ut, nm, su, sv, sa, load, u1, v1, a1, ncol, tmp,
+                             tmp2, y, ck, chk, j > 0, False)
+                su, sv, sa = u1, v1, a1
         for b in range(nb):         # the vehicles' steps
             na = n_axles[b]
             for j in range(mbs[b]):
@@ -315,27 +175,10 @@ def _run(geo, edofs, mt, ct, ut, nm, prof, n_prof, amp, wn, ph, n_harm, kinks, n
                 if j < mbs[b]:
                     scatter_weights(d0[j, b], w0[j, b], c0[j, b], fs[j, b, :n_axles[b]],
                                     load, b)
-            structure_step_batch(mt, ct, cflag, ut, nm, u, v, a, load, u1, v1, a1, tmp, tmp2,
-                                 ncol)
-            lead = 0                # the leading columns all take the step
-            while lead < ncol and j < mbs[lead]:
-                lead += 1
             for b in range(ncol):
                 chk[b] = 0.0
-            for i in range(n):      # row by row: the columns of a row are contiguous
-                for b in range(lead):
-                    x = u1[i, b]
-                    u[i, b] = x
-                    v[i, b] = v1[i, b]
-                    a[i, b] = a1[i, b]
-                    chk[b] += x - x
-                for b in range(lead, ncol):
-                    if j < mbs[b]:
-                        x = u1[i, b]
-                        u[i, b] = x
-                        v[i, b] = v1[i, b]
-                        a[i, b] = a1[i, b]
-                        chk[b] += x - x
+            step_columns(mt, ct, cflag, ut, nm, u, v, a, load, u, v, a, ncol, tmp, tmp2, y, ck,
+                         chk, True, True)
             for b in range(ncol):
                 if j >= mbs[b]:
                     continue
