@@ -86,7 +86,8 @@ def run_batch(geo, edofs, mt, ct, ut, nm, prof, n_prof, amp, wn, ph, n_harm, kin
     ops = (np.zeros((block, nb, nmax, MAXW), dtype=np.int64),
            np.zeros((block, nb, nmax, MAXW)), np.zeros((block, nb, nmax), dtype=np.int64))
     nc = chunk_scratch_size(n)
-    states = (np.zeros((n, nb)), np.zeros((n, nb)), np.zeros((n, nb)), np.zeros(nc),
+    states = (np.zeros((n, nb)), np.zeros((n, nb)), np.zeros((n, nb)), np.zeros((n, nb)),
+              np.zeros((n, nb)), np.zeros((n, nb)), np.zeros(nc),
               np.zeros(nc), np.zeros(nc), np.zeros(W), np.zeros((n, nb)))
     small = (np.zeros((3, MAXW), dtype=np.int64), np.zeros((3, MAXW)),
              np.zeros(3, dtype=np.int64), np.zeros(MAXW, dtype=np.int64), np.zeros(MAXW),
@@ -101,7 +102,8 @@ def run_batch(geo, edofs, mt, ct, ut, nm, prof, n_prof, amp, wn, ph, n_harm, kin
 @kernel
 def _run(geo, edofs, mt, ct, ut, nm, prof, n_prof, amp, wn, ph, n_harm, kinks, n_kinks, veh,
          kin, n_axles, u, v, a, z, f_hold, n_steps, block, rec_n, rec_d, rec_w, out_x, out_f,
-         out_z, out_s, out_rec, done, xs, xds, surfs, fs, zs, ws, d0, w0, c0, u1, v1, a1, tmp,
+         out_z, out_s, out_rec, done, xs, xds, surfs, fs, zs, ws, d0, w0, c0, uc, vc, ac, u1,
+         v1, a1, tmp,
          tmp2, y, ck, load, ops_d, ops_w, cnt, ds, dw, buf, buf2, xprev, xdot, z1, mbs,
          live, chk):
     """Run the loop of :func:`run_batch` on borrowed views of its arrays and scratch."""
@@ -115,7 +117,8 @@ def _run(geo, edofs, mt, ct, ut, nm, prof, n_prof, amp, wn, ph, n_harm, kinks, n
     out_rec = borrow(out_rec)
     xs, xds, surfs, fs = borrow(xs), borrow(xds), borrow(surfs), borrow(fs)
     zs, ws, d0, w0, c0 = borrow(zs), borrow(ws), borrow(d0), borrow(w0), borrow(c0)
-    u1, v1, a1, tmp, tmp2 = borrow(u1), borrow(v1), borrow(a1), borrow(tmp), borrow(tmp2)
+    uc, vc, ac, u1, v1, a1 = borrow(uc), borrow(vc), borrow(ac), borrow(u1), borrow(v1), borrow(a1)
+    tmp, tmp2 = borrow(tmp), borrow(tmp2)
     y, ck, load = borrow(y), borrow(ck), borrow(load)
     ops_d, ops_w, cnt, ds, dw = borrow(ops_d), borrow(ops_w), borrow(cnt), borrow(ds), borrow(dw)
     buf, buf2, xprev, xdot, z1 = borrow(buf), borrow(buf2), borrow(xprev), borrow(xdot), borrow(z1)
@@ -152,10 +155,15 @@ def _run(geo, edofs, mt, ct, ut, nm, prof, n_prof, amp, wn, ph, n_harm, kinks, n
                 if j + 1 < mbs[b]:
                     scatter_weights(d0[j, b], w0[j, b], c0[j, b], f_hold[b, :na], load, b)
             ncol = _columns(mbs, j + 1)
-            if j + 1 < m and ncol > 0:  # the first prediction from (u, v, a), then in place
-                step_columns(mt, ct, cflag, ut, nm, su, sv, sa, load, u1, v1, a1, ncol, tmp,
-                             tmp2, y, ck, chk, j > 0, False)
-                su, sv, sa = u1, v1, a1
+            if j + 1 < m and ncol > 0:  # from (u, v, a), then between two scratch states
+                if j % 2 == 0:
+                    step_columns(mt, ct, cflag, ut, nm, su, sv, sa, load, u1, v1, a1, ncol, tmp,
+                                 tmp2, y, ck, chk, False, False)
+                    su, sv, sa = u1, v1, a1
+                else:
+                    step_columns(mt, ct, cflag, ut, nm, su, sv, sa, load, uc, vc, ac, ncol, tmp,
+                                 tmp2, y, ck, chk, False, False)
+                    su, sv, sa = uc, vc, ac
         for b in range(nb):         # the vehicles' steps
             na = n_axles[b]
             for j in range(mbs[b]):

@@ -25,7 +25,7 @@ from __future__ import annotations
 from vbi_twin.core.jit import kernel
 
 #: Columns per chunk of :func:`step_columns` (its scratch holds ``n_free * W`` entries each).
-W = 16
+W = 64
 
 
 @kernel
@@ -73,6 +73,14 @@ def step_columns(mt, ct, cflag, ut, nm, u, v, a, load, uo, vo, ao, ncol, tmp, tm
         else:
             for r5 in range(max(n - 10, 0)):
                 _inner_forward(mt, ut, tmp, y, load, s, nw, r5)
+        for r5 in range(max(n - 10, 0)):   # the substitution of the inner rows' right-hand sides
+            r = r5 + 5
+            u0, u1, u2, u3, u4, d = ut[r, 0], ut[r, 1], ut[r, 2], ut[r, 3], ut[r, 4], ut[r, 5]
+            o = r5 * W
+            for q in range(nw):
+                k = o + q               # the entry of row r - 5
+                y[k + 5 * W] = (y[k + 5 * W] - u0 * y[k] - u1 * y[k + W] - u2 * y[k + 2 * W]
+                                - u3 * y[k + 3 * W] - u4 * y[k + 4 * W]) * d
         for r in range(max(n - 5, 5), n):
             _edge_forward(mt, ct, cflag, ut, tmp, tmp2, y, load, s, nw, n, r)
         for i in range(n - 1, max(n - 6, -1), -1):
@@ -204,11 +212,10 @@ def _edge_backward(ut, y, nw, n, i):
 
 @kernel(inline=True)
 def _inner_forward(mt, ut, x, y, load, s, nw, r5):
-    """Row ``r5 + 5`` of the forward substitution of ``M x + load`` (an inner row, C = 0)."""
+    """Row ``r5 + 5`` of ``M x + load`` into ``y`` (an inner row, C = 0; load zeroed)."""
     r = r5 + 5
     m0, m1, m2, m3, m4, m5 = mt[r, 0], mt[r, 1], mt[r, 2], mt[r, 3], mt[r, 4], mt[r, 5]
     p1, p2, p3, p4, p5 = mt[r + 1, 4], mt[r + 2, 3], mt[r + 3, 2], mt[r + 4, 1], mt[r + 5, 0]
-    u0, u1, u2, u3, u4, d = ut[r, 0], ut[r, 1], ut[r, 2], ut[r, 3], ut[r, 4], ut[r, 5]
     o = r5 * W
     for q in range(nw):
         k = o + q                       # the entry of row r - 5
@@ -216,21 +223,18 @@ def _inner_forward(mt, ut, x, y, load, s, nw, r5):
                                    + m3 * x[k + 3 * W] + m4 * x[k + 4 * W])
         acc = ((((acc + p1 * x[k + 6 * W]) + p2 * x[k + 7 * W]) + p3 * x[k + 8 * W])
                + p4 * x[k + 9 * W]) + p5 * x[k + 10 * W]
-        acc = acc + load[r, s + q]
+        y[k + 5 * W] = acc + load[r, s + q]
         load[r, s + q] = 0.0
-        y[k + 5 * W] = (acc - u0 * y[k] - u1 * y[k + W] - u2 * y[k + 2 * W]
-                        - u3 * y[k + 3 * W] - u4 * y[k + 4 * W]) * d
 
 
 @kernel(inline=True)
 def _inner_forward_damped(mt, ct, ut, x, w, y, load, s, nw, r5):
-    """Row ``r5 + 5`` of the forward substitution of ``M x + C w + load`` (an inner row)."""
+    """Row ``r5 + 5`` of ``M x + C w + load`` into ``y`` (an inner row; load zeroed)."""
     r = r5 + 5
     m0, m1, m2, m3, m4, m5 = mt[r, 0], mt[r, 1], mt[r, 2], mt[r, 3], mt[r, 4], mt[r, 5]
     p1, p2, p3, p4, p5 = mt[r + 1, 4], mt[r + 2, 3], mt[r + 3, 2], mt[r + 4, 1], mt[r + 5, 0]
     c0, c1, c2, c3, c4, c5 = ct[r, 0], ct[r, 1], ct[r, 2], ct[r, 3], ct[r, 4], ct[r, 5]
     e1, e2, e3, e4, e5 = ct[r + 1, 4], ct[r + 2, 3], ct[r + 3, 2], ct[r + 4, 1], ct[r + 5, 0]
-    u0, u1, u2, u3, u4, d = ut[r, 0], ut[r, 1], ut[r, 2], ut[r, 3], ut[r, 4], ut[r, 5]
     o = r5 * W
     for q in range(nw):
         k = o + q                       # the entry of row r - 5
@@ -242,7 +246,5 @@ def _inner_forward_damped(mt, ct, ut, x, w, y, load, s, nw, r5):
                  + (p2 * x[k + 7 * W] + e2 * w[k + 7 * W]))
                 + (p3 * x[k + 8 * W] + e3 * w[k + 8 * W]))
                + (p4 * x[k + 9 * W] + e4 * w[k + 9 * W]))
-        acc = (acc + (p5 * x[k + 10 * W] + e5 * w[k + 10 * W])) + load[r, s + q]
+        y[k + 5 * W] = (acc + (p5 * x[k + 10 * W] + e5 * w[k + 10 * W])) + load[r, s + q]
         load[r, s + q] = 0.0
-        y[k + 5 * W] = (acc - u0 * y[k] - u1 * y[k + W] - u2 * y[k + 2 * W]
-                        - u3 * y[k + 3 * W] - u4 * y[k + 4 * W]) * d
