@@ -7,7 +7,8 @@ step.  The structural state of the batch is held as ``(n_free, B)`` arrays (a co
 scenario), so that one banded multi-right-hand-side solve per step serves all of them; the
 axle and profile arrays are padded to the largest size of the batch and each scenario's
 kernels see only its own slice (``[:n_axles[b]]``, no inactive axles).  Each column goes
-through the operations of :func:`~.banded.structure_step` in their order, and each
+through the operations of :func:`~.banded.structure_step` in their order
+(:func:`~.batched_newmark.step_columns`, vectorized over the columns), and each
 scenario through those of :func:`~.coupled_loops.run_block_steps`, so that a scenario's
 numbers are those of its one-by-one run (``block = 1``: the staggered scheme).
 

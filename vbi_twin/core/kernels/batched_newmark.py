@@ -11,11 +11,10 @@ bit; what differs is the arrangement for the processor:
   operation on neighbouring columns; no change of the order of any column's operations);
 - a chunk's intermediate vectors (``tmp = a0 u + a2 v + a3 a``, ``tmp2`` for ``C``, the
   right-hand side being substituted) live in a scratch of ``n_free * W`` entries laid out
-  row by row, which stays in the processor's caches whatever ``B`` is, and whose row
-  offsets are compile-time constants;
-- the right-hand side, the load and the forward substitution of a row are one pass, the
-  backward substitution and the state update of a row another; the new state may overwrite
-  the old (a step in place).
+  row by row, whose row offsets are compile-time constants;
+- the rows near the ends of the band are added term by term, each term one loop over the
+  columns, so that they vectorize too;
+- the new state may overwrite the old (a step in place): no copy of the states per step.
 
 The kernels index their two-dimensional arguments directly (no row views).
 """
@@ -53,11 +52,19 @@ def step_columns(mt, ct, cflag, ut, nm, u, v, a, load, uo, vo, ao, ncol, tmp, tm
     uo, vo, ao : float[n, B]
         Receive the new states of the columns, unless ``inplace``: then ``u``, ``v``, ``a``
         do (and ``uo``, ``vo``, ``ao`` are not used).
+    ncol : int
+        The columns stepped are ``0 .. ncol - 1``.
     tmp, tmp2, y : float[n * W]
-        Scratch (:func:`chunk_scratch_size`); ``ck`` float[W] too.
+        Scratch (:func:`chunk_scratch_size`).
+    ck : float[W]
+        Scratch.
     chk : float[B]
         With ``check``, ``x - x`` of every new displacement of a column is added to its entry
         (it stays 0 while the column is finite).
+    inplace : bool
+        Write the new states into ``u``, ``v``, ``a``.
+    check : bool
+        Fill ``chk``.
 
     """
     n = u.shape[0]
@@ -125,7 +132,7 @@ def _combine(nm, cflag, u, v, a, tmp, tmp2, s, nw, n):
 
 @kernel(inline=True)
 def _update(nm, u, v, a, y, uo, vo, ao, s, nw, n):
-    """The new state of a chunk from its displacements ``y`` (``uo`` may be ``u``, etc.)."""
+    """Update the states of a chunk from its new displacements ``y`` (``uo`` may be ``u``)."""
     a0, a2, a3, dt, gam = nm[0], nm[2], nm[3], nm[6], nm[7]
     for i in range(n):
         o = i * W
