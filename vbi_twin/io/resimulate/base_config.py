@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 import logging
 import tempfile
 from typing import Any, Dict, Iterable, List, Optional, Sequence, Tuple
@@ -87,6 +88,10 @@ def vehicle_configs(recorded: Sequence[RecordedVehicle], base: VbiConfig
     """
     Vehicle configurations of the recorded vehicles with the base configuration's axles.
 
+    A configured vehicle whose axle offsets are the recorded ones is kept whole (its vehicle
+    model: bodies, hinges, walking beams; its tyres), with the recorded kinematics; one whose
+    offsets differ is re-simulated as sprung masses on the recorded offsets (noted).
+
     Returns the vehicles and, per vehicle, ``{'name', 'parameters_from', 'notes'}``.
     """
     from vbi_twin.core.vehicles import vehicle_axles
@@ -119,7 +124,13 @@ def vehicle_configs(recorded: Sequence[RecordedVehicle], base: VbiConfig
             same = all(abs(a.offset - o) <= POSITION_TOL for a, o in zip(axles, rv.offsets))
             if same:
                 preset, axles_out = cand.preset, cand.axles
+                kept = cand             # its vehicle model (bodies, hinges, beams) and tyres
             else:
+                kept = VehicleConfig(tyres=cand.tyres)
+                if cand.model != 'sprung_mass':
+                    notes.append(f'{rv.name}: re-simulated as sprung masses (the '
+                                 f'configuration\'s {cand.model} bodies are laid out on its '
+                                 'own axle offsets)')
                 preset = 'moving_force' if cand.preset == 'moving_force' else 'custom'
                 axles_out = tuple(AxleConfig(**{**a.__dict__, 'offset': o})
                                   for a, o in zip(axles, rv.offsets))
@@ -140,7 +151,7 @@ def vehicle_configs(recorded: Sequence[RecordedVehicle], base: VbiConfig
                 raise ResimulateError(f'{rv.name}: no vehicle with {n_ax} axles in the '
                                       'configuration and no recorded static loads; give '
                                       '--config with this vehicle')
-            preset = 'moving_force'
+            preset, kept = 'moving_force', VehicleConfig()
             axles_out = tuple(AxleConfig(offset=o, body_mass=w / g, wheel_mass=0.0,
                                          interaction=False)
                               for o, w in zip(rv.offsets, rv.static_loads))
@@ -151,8 +162,8 @@ def vehicle_configs(recorded: Sequence[RecordedVehicle], base: VbiConfig
         if gap < -POSITION_TOL:
             raise ResimulateError(f'{rv.name}: it starts {-gap:.3f} m inside the corridor '
                                   '(a vehicle starts on the road before it)')
-        out.append(VehicleConfig(preset=preset, speed=rv.speed, entry_time=rv.entry_time,
-                                 direction=rv.direction, start_gap=max(gap, 0.0),
-                                 axles=axles_out, name=rv.name))
+        out.append(replace(kept, preset=preset, speed=rv.speed, entry_time=rv.entry_time,
+                           direction=rv.direction, start_gap=max(gap, 0.0), axles=axles_out,
+                           name=rv.name))
         info.append({'name': rv.name, 'parameters_from': source, 'notes': notes})
     return tuple(out), info

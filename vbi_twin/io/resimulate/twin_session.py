@@ -12,6 +12,8 @@ from vbi_twin.io.mcap_rosbag2 import QosProfile, Recording, Rosbag2McapWriter, c
 from vbi_twin import topics as T
 from vbi_twin.qos import OFFERED_QOS, QosSpec, SHAPE_QOS, TRUCK_STATE_QOS
 from vbi_twin.io.resimulate.recorded import _vehicle_of, CONFIG_KEY, METADATA_NAME, ResimulateError
+from vbi_twin.protocol.truck_states import StateReadout
+from vbi_twin.protocol.truck_vehicles import BodyState
 
 
 def _offer(spec: QosSpec) -> QosProfile:
@@ -24,6 +26,28 @@ def _offer(spec: QosSpec) -> QosProfile:
 NODE_TOPICS = {topic: (T.topic_type(topic), OFFERED_QOS[topic]) for topic in (
     T.CLOCK, T.AXLES, T.AXLES_NEXT, T.SURFACE, T.SURFACE_SLOPE, T.MIDSPAN, T.IMPACT,
     T.IMPACT_CROSSING, T.DIAGNOSTICS)}
+
+
+def _owners(model: Any, vehicle_rows: Dict[str, np.ndarray]
+            ) -> Tuple[Tuple[Any, ...], List[Tuple[str, np.ndarray]]]:
+    """
+    Return the state messages' vehicles: ``(owners, per_axle)``.
+
+    ``owners``: the :data:`~vbi_twin.protocol.truck_vehicles.Owner` of each named vehicle
+    whose axles are those of one configured vehicle (read by
+    :class:`~vbi_twin.protocol.truck_states.StateReadout`, bodies and beams included);
+    ``per_axle``: ``(name, axle rows)`` of the names whose axles span several configured
+    vehicles (their per-axle rows only).
+    """
+    owners, per_axle = [], []
+    which = np.asarray(model.fleet.vehicle)
+    for name, rows in vehicle_rows.items():
+        of = np.unique(which[rows])
+        if len(of) == 1:
+            owners.append((name, rows, rows, model.config.vehicles[int(of[0])]))
+        else:
+            per_axle.append((name, rows))
+    return tuple(owners), per_axle
 
 
 def _stamp(ns: int) -> Dict[str, int]:
@@ -50,9 +74,12 @@ def write_twin_session(path: Union[str, Path], model: Any, result: Any, *,
       d2s/dt2 under each axle); ``/vbi/midspan`` (w, dw/dt, moment of deck and slabs);
     - every ``shape_period``: ``/vbi/<structure>/shape`` (PolygonStamped, points (x, 0, w))
       and ``/vbi/surface/slope`` (ds/dx);
-    - every ``slow_period``: ``/vbi/trucks/<vehicle>/state`` (body z, dz/dt, d2z/dt2) and the
-      running 1+IM ``/vbi/impact_factor`` (``result``'s dynamic over quasi-static maxima so
-      far, once the static response reaches 10 % of its maximum);
+    - every ``slow_period``: ``/vbi/trucks/<vehicle>/state`` (body z, dz/dt, d2z/dt2 above
+      each axle, then a rigid-body vehicle's bounce and pitch of each body and of each
+      walking beam, as the truck node reads them:
+      :class:`~vbi_twin.protocol.truck_states.StateReadout`) and the running 1+IM
+      ``/vbi/impact_factor`` (``result``'s dynamic over quasi-static maxima so far, once the
+      static response reaches 10 % of its maximum);
     - at the end: ``/vbi/impact_factor/crossing`` (the run's 1+IM) and a ``/diagnostics``
       status "crossing finished" with both 1+IM values.
 
@@ -124,6 +151,8 @@ def write_twin_session(path: Union[str, Path], model: Any, result: Any, *,
     vehicle_rows = {v: np.array(r, dtype=np.int64) for v, r in groups.items()}
     for v in vehicle_rows:
         topics[T.truck_state_topic(v)] = (T.TRUCK_STATE_TYPE, TRUCK_STATE_QOS)
+    owners, per_axle = _owners(model, vehicle_rows)
+    readout = StateReadout(ids, model.config.solver.tyres)
     enc = {typ: cdr_encoder(typ) for typ, _ in topics.values()}
     counts = {name: 0 for name in topics}
     every_shape = max(1, int(round(shape_period / dt)))
@@ -194,7 +223,10 @@ def write_twin_session(path: Union[str, Path], model: Any, result: Any, *,
                     put(T.SURFACE_SLOPE, js(ns, ids, surf[:, 3]), ns)
             if k % every_slow == 0:
                 z = snaps.z[i]
-                for v, vr in vehicle_rows.items():
+                for st in readout.states(BodyState(k, z, owners)):
+                    put(T.truck_state_topic(st.vehicle),
+                        js(ns, st.names, st.z[:, 0], st.z[:, 1], st.z[:, 2]), ns)
+                for v, vr in per_axle:
                     put(T.truck_state_topic(v),
                         js(ns, [ids[q] for q in vr], z[vr, 0], z[vr, 1], z[vr, 2]), ns)
                 if np.isfinite(running[r]):
