@@ -37,15 +37,11 @@ def send_bodies(sink: Any, recording: Any, cfg: Optional[Any], session: Any,
     """
     if cfg is None:
         return 0, []
-    from vbi_twin.core.vehicles import build_fleet
-    from vbi_twin.io.rerun_sink.bodies import (series_outlines, vehicle_bodies,
-                                               vehicle_outlines, view_amplitude)
-    try:
-        fleet = build_fleet(cfg.vehicles, cfg.corridor_length, cfg.solver.gravity,
-                            cfg.solver.tyres)
-        bodies = vehicle_bodies(SimpleNamespace(config=cfg, fleet=fleet))
-    except Exception:  # noqa: BLE001 - a stored configuration that builds no fleet
+    from vbi_twin.io.rerun_sink.bodies import series_outlines, vehicle_outlines, view_amplitude
+    built = config_bodies(cfg)
+    if built is None:
         return 0, []
+    fleet, bodies = built
     axles: Dict[float, Dict[str, float]] = {}
     for t, x, names in zip(session.axle_t, session.axle_x, session.axle_names):
         axles[round(t, 9)] = dict(zip(names, np.asarray(x, dtype=float)))
@@ -78,6 +74,24 @@ def send_bodies(sink: Any, recording: Any, cfg: Optional[Any], session: Any,
         used.append(topic)
     ts = sorted(rows)
     return series_outlines(sink, ts, [rows[t] for t in ts]), used
+
+
+def config_bodies(cfg: Any) -> Optional[Tuple[Any, List[Any]]]:
+    """
+    Return the fleet of a configuration and its rigid-body vehicles' drawing data.
+
+    ``(fleet, [VehicleBodies, ...])``
+    (:func:`~vbi_twin.io.rerun_sink.bodies.vehicle_bodies`); None when the configuration
+    builds no fleet.
+    """
+    from vbi_twin.core.vehicles import build_fleet
+    from vbi_twin.io.rerun_sink.bodies import vehicle_bodies
+    try:
+        fleet = build_fleet(cfg.vehicles, cfg.corridor_length, cfg.solver.gravity,
+                            cfg.solver.tyres)
+        return fleet, vehicle_bodies(SimpleNamespace(config=cfg, fleet=fleet))
+    except Exception:  # noqa: BLE001 - a configuration that builds no fleet draws no body
+        return None
 
 
 def _announcements(recording: Any) -> Dict[int, List[Tuple[int, Dict[str, Any]]]]:

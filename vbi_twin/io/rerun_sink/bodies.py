@@ -227,6 +227,12 @@ def log_bodies(sink: Any, outlines: Sequence[Tuple[float, int, BodyOutline, floa
     For a live or recorded stream whose truck state gives bounce and pitch directly.
     """
     amp = view_amplitude(sink)
-    strips = [outline_points(sink, fx, d, o, z, th, amp) for fx, d, o, z, th in outlines]
-    sink.rec.log('/shapes/bodies', sink.rr.LineStrips2D(strips, colors=[BODY_COLOR],
-                                                        radii=[0.05]))
+    log_outlines(sink, [outline_points(sink, fx, d, o, z, th, amp)
+                        for fx, d, o, z, th in outlines])
+
+
+def log_outlines(sink: Any, strips: Sequence[np.ndarray], entity: str = '/shapes/bodies'
+                 ) -> None:
+    """Log closed outlines (display coordinates) at the sink's current time on ``entity``."""
+    sink.rec.log(entity, sink.rr.LineStrips2D(list(strips), colors=[BODY_COLOR],
+                                              radii=[0.05]))
