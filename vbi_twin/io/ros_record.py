@@ -392,7 +392,7 @@ def rerun_sink(node: Any, arg: str, estimates: Sequence[str] = ()) -> Any:
     sink = open_sink(**dest, **kwargs)
     if sink.url and dest.get('serve'):
         _LOG.warning('rerun: serving on %s (127.0.0.1 only)', sink.url)
-    return RerunTopicSink(sink, dt=dt)
+    return RerunTopicSink(sink, dt=dt, config=model.config if model is not None else None)
 
 
 __all__ = ['DEFAULT_PATTERNS', 'EXTERNAL_TOPICS', 'PER_STEP_TOPICS', 'TopicRecorder',

@@ -153,6 +153,10 @@ class RecorderNode(TwinNode):
                   (ESTIMATE, String, m.LATCHED_QOS)]
         topics += [(m.shape_topic(n), m.PolygonStamped, m.STEP_QOS)
                    for n in ('deck', 'slab1', 'slab2') if self.model.structure.has(n)]
+        # the rigid bodies: the vehicles' (or slots') states and the slots' announcements
+        topics += [(m.truck_state_topic(v), JointState, m.SLOW_QOS)
+                   for v in self.model.fleet.names]
+        topics.append((m.TRAFFIC_VEHICLES, String, m.STEP_QOS))
         self._viewer_subs = [self.create_subscription(mtype, topic, self._forwarder(topic), qos)
                              for topic, mtype, qos in topics]
 
