@@ -297,7 +297,7 @@ def test_foxglove_reader_on_recovered_file(session, tmp_path):
 
 @pytest.fixture(scope='module')
 def chunked(tmp_path_factory):
-    """A session of 3 s of log time, at 200 Hz: several 0.8 s chunks."""
+    """Write a session of 3 s of log time at 200 Hz, in several 0.8 s chunks."""
     msgs = _messages(n=600, dt_ns=5_000_000)
     path = tmp_path_factory.mktemp('chunked') / 'full.mcap'
     _write(path, msgs, flush_thread=False)

@@ -26,7 +26,7 @@ REC = TrafficRecord(time_s=0.0, lane=1, speed=22.0, direction=1,
 
 
 def _surface(t, offsets):
-    """A road wave under each axle (m, m/s, m/s^2): travelling at 22 m/s, 3 m long."""
+    """Return a road wave under each axle (m, m/s, m/s^2): travelling at 22 m/s, 3 m long."""
     w = 2 * np.pi * 22.0 / 3.0
     ph = w * (t - np.asarray(offsets) / 22.0)
     return 0.01 * np.sin(ph), 0.01 * w * np.cos(ph), -0.01 * w * w * np.sin(ph)
