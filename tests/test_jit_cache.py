@@ -24,6 +24,15 @@ def test_a_changed_callee_changes_the_cache_directory(tmp_path):
     assert jit.kernel_sources_digest(root) != before
 
 
+def test_a_changed_numba_extension_changes_the_cache_directory(tmp_path):
+    """An ``@intrinsic`` compiled into the kernels is part of their source."""
+    root = _tree(tmp_path)
+    (root / 'kernels' / 'view.py').write_text('@intrinsic\ndef view(ctx, a):\n    return 1\n')
+    before = jit.kernel_sources_digest(root)
+    (root / 'kernels' / 'view.py').write_text('@intrinsic\ndef view(ctx, a):\n    return 2\n')
+    assert jit.kernel_sources_digest(root) != before
+
+
 def test_a_moved_kernel_file_changes_the_digest(tmp_path):
     root = _tree(tmp_path)
     before = jit.kernel_sources_digest(root)

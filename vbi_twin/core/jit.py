@@ -27,9 +27,16 @@ if ENABLED:
         ENABLED = False
 
 
+#: What marks a source file whose code is compiled into the kernels.
+_KERNEL_MARKS = (b'@kernel', b'@intrinsic')
+
+
 def kernel_sources_digest(root: Optional[Path] = None) -> str:
     """
     Return a digest (12 hex digits) of the sources of every module that defines kernels.
+
+    A module defines kernels when it holds a :func:`kernel` or a numba extension compiled
+    into them (``@intrinsic``, as :mod:`vbi_twin.core.kernels.borrow`).
 
     ``root`` is the tree searched (default :mod:`vbi_twin.core`).
 
@@ -41,7 +48,7 @@ def kernel_sources_digest(root: Optional[Path] = None) -> str:
     digest = hashlib.sha1()
     for path in sorted(root.rglob('*.py')):
         text = path.read_bytes()
-        if b'@kernel' in text:
+        if any(mark in text for mark in _KERNEL_MARKS):
             digest.update(path.relative_to(root).as_posix().encode() + b'\0' + text)
     return digest.hexdigest()[:12]
 
