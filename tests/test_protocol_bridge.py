@@ -38,15 +38,22 @@ TWO = """
                        stiffness: [800000.0], damping: [0.0]}}
 """
 REL = 1e-9
+#: Speeds (m/s) that make the crossings of 1 or 2 trucks short, as ``config`` keys.
+FAST = {1: {'vehicles.sprung_mass.speed': 40.0},
+        2: {'vehicles.first.speed': 40.0, 'vehicles.second.speed': 50.0}}
 
 
-def config(tmp_path, trucks, K, free_vibration=0.2):
-    """Return the Yang et al. 2004 beam with 1 or 2 sprung masses, blocks of K steps."""
+def config(tmp_path, trucks, K, free_vibration=0.2, **more):
+    """
+    Return the Yang et al. 2004 beam with 1 or 2 sprung masses, blocks of K steps.
+
+    ``more`` are further ``--set`` keys and values.
+    """
     paths = [YANG]
     if trucks == 2:
         (tmp_path / 'two.yaml').write_text(TWO)
         paths.append(str(tmp_path / 'two.yaml'))
-    sets = [f'solver.free_vibration={free_vibration}']
+    sets = [f'solver.free_vibration={free_vibration}'] + [f'{k}={v}' for k, v in more.items()]
     if K == 1:
         sets.append('solver.coupling=staggered')
     else:
@@ -202,7 +209,8 @@ def test_a_run_equals_simulate(tmp_path, trucks, groups, K):
     ``K = 1`` against the staggered scheme (``vbi-twin crossing --set
     solver.coupling=staggered``), ``K = 20`` against the block coupling of 20 steps.
     """
-    cfg = config(tmp_path, trucks, K)
+    # with K = 1 every step is an exchange of the machines: faster trucks, a shorter run
+    cfg = config(tmp_path, trucks, K, **(FAST[trucks] if K == 1 else {}))
     assert cfg.solver.coupling == ('staggered' if K == 1 else 'block')
     model = build_model(cfg)
     ref = simulate(cfg, model)

@@ -11,7 +11,7 @@ the running nodes cannot follow.
 import numpy as np
 import pytest
 
-from test_protocol_bridge import config
+from test_protocol_bridge import config, FAST
 from vbi_twin.core.errors import ConfigError
 from vbi_twin.core.model import build_model
 from vbi_twin.core.simulate import simulate
@@ -75,7 +75,8 @@ class _Surf:
 
 @pytest.mark.parametrize('K', [1, 20])
 def test_a_reset_gives_a_second_identical_run(tmp_path, K):
-    cfg = config(tmp_path, 1, K, free_vibration=0.05)
+    # a fast crossing (0.7 s): with K = 1 each of its steps is an exchange of the machines
+    cfg = config(tmp_path, 1, K, free_vibration=0.05, **FAST[1])
     model = build_model(cfg)
     first = Twin(model, K).run()
     side = first.side
