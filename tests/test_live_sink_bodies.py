@@ -120,3 +120,17 @@ def test_slot_vehicle_drawn_from_its_announcement_then_cleared(tmp_path):
     for (x, y), off in ((body[0], -OVERHANG), (body[1], 5.0 + OVERHANG)):
         z = 0.01 + 0.002 * (off - 2.0)                    # rear up +
         assert y == pytest.approx(-100.0 * z - CLEARANCE * amp, abs=1e-5)
+
+
+def test_a_new_runs_announcements_replace_the_old_runs(tmp_path):
+    """After vbi/reset the steps start again: a slot's bodies are those of the new run's."""
+    sink = RerunSink(exaggeration=200.0)
+    sink.save(tmp_path / 'live.rrd')
+    live = RerunTopicSink(sink, rate_hz=100.0, dt=DT)
+    old = {'step': 3000, 'slot': 0, 'vehicle': 'a', 'axle_bodies': [0, 0, 1]}
+    new = {'step': 0, 'slot': 1, 'vehicle': 'b', 'axle_bodies': [0, 0], 'run': 2}
+    for doc in (old, new, {**old, 'step': 3100, 'run': 1}):      # (the last: late, of run 1)
+        live.on_message(T.TRAFFIC_VEHICLES, _string(doc), 0.0)
+    live.close()
+    assert live._slots == {'slot01': [(0, new)]}
+    assert live.skipped[T.TRAFFIC_VEHICLES] == 1

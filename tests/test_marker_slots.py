@@ -147,6 +147,22 @@ def test_malformed_announcements_are_not_drawn():
     assert boxes.axle_bodies == {}
 
 
+def test_an_earlier_runs_announcement_is_not_drawn():
+    """After vbi/reset the markers of run 2 draw run 2's vehicles, not run 1's late ones."""
+    from types import SimpleNamespace
+    from std_msgs.msg import String
+    from vbi_twin.nodes.bridge_markers import MarkerOutputs
+    node, first = _scene_outputs()
+    node.proto = SimpleNamespace(run=2)             # the bridge's run of the new outputs
+    out = MarkerOutputs(node, first.scene, 0.001, 25.0)
+    assert first.run == 1 and out.run == 2
+    send = node.subs[tp.TRAFFIC_VEHICLES]
+    send(String(data=json.dumps({'slot': 0, 'axle_bodies': [0, 0, 1, 1, 1], 'run': 1})))
+    assert out.scene.vehicles.axle_bodies == {}
+    send(String(data=json.dumps({'slot': 0, 'axle_bodies': [0, 0, 1, 1, 1], 'run': 2})))
+    assert out.scene.vehicles.axle_bodies[0].tolist() == [0, 0, 1, 1, 1]
+
+
 def _fake_sink(exaggeration=100.0):
     from types import SimpleNamespace
     return SimpleNamespace(layout=None, w_ref=0.005, exaggeration=exaggeration,

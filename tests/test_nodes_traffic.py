@@ -81,6 +81,38 @@ def test_feed_file_crossings_equal_the_in_process_stream(ros_domain_id, tmp_path
     assert tw['steps_exchanged'] < res['steps']
 
 
+def test_a_feed_file_runs_again_after_a_reset(ros_domain_id, tmp_path):
+    """``--runs 2``: run 2 replays the feed from its start and gives run 1's results exactly."""
+    import numpy as np
+    feed = tmp_path / 'feed.csv'
+    feed.write_text('time_s,lane,speed_kmh,class,axle_loads_kN,axle_spacings_m\n'
+                    '0.0,1,90.0,5,30;60,4.5\n0.4,2,80.0,9,40;60;60;55;55,5.2;1.3;9.4;1.2\n')
+    out_csv = tmp_path / 'crossings.csv'
+    rc, res, err = launch(['--traffic', str(feed), '--runs', '2', '--crossings', str(out_csv),
+                           '--out', str(tmp_path), '--set', 'solver.free_vibration=0.2'],
+                          ros_domain_id)
+    assert rc == 0, err[-3000:]
+    first, second = res['runs']
+    assert (first['run'], second['run']) == (1, 2)
+    assert first['complete'] and second['complete'], res['runs']
+    assert first['crossings'] and second['crossings'] == first['crossings']
+    names = sorted(v.name for v in vehicles_from_records(read_feed(feed)))
+    assert sorted(n for c in second['crossings'] for n in c['vehicles']) == names
+    assert second['impact_factor'] == first['impact_factor']
+    h1, h2 = np.load(tmp_path / 'histories.npz'), np.load(tmp_path / 'run2' / 'histories.npz')
+    assert len(h1['t']) == len(h2['t']) > 1000
+    for key in ('deck_mid', 'deck_mid_static', 'contact_force', 'x'):     # (NaN: parked)
+        assert np.array_equal(h1[key], h2[key], equal_nan=True), key
+    with open(out_csv, newline='') as fh:
+        rows = list(csv.DictReader(fh))
+    assert [r['run'] for r in rows] == ['1'] * len(first['crossings']) + ['2'] * len(
+        second['crossings'])
+    # the counters are the last run's: the feed once, not twice
+    traffic = res['twin']['traffic']
+    assert traffic['feed/accepted'] == 2 and traffic['traffic/admitted'] == 2
+    assert traffic['traffic/departed'] == 2 and traffic['traffic/dropped_at_reset'] == 0
+
+
 def test_rigid_slot_vehicles_publish_their_bodies_live(ros_domain_id, tmp_path):
     """WIM records built as rigid bodies: the slots' state topics carry bounce and pitch."""
     from vbi_twin.io.mcap_rosbag2 import Recording

@@ -134,7 +134,7 @@ def live_source():
 
 
 def test_live_source_survives_anything_parse_or_the_rule_raises(live_source, monkeypatch):
-    from vbi_twin.nodes import traffic_source
+    from vbi_twin.protocol import traffic_feed
     node, src = live_source
     (callback,) = node.callbacks
     callback(SimpleNamespace(data='1.0,1,80,9,' + '5' * 1_000_000 + ',4.0'))   # 1 MB
@@ -143,7 +143,7 @@ def test_live_source_survives_anything_parse_or_the_rule_raises(live_source, mon
 
     def broken_rule(*args, **kw):
         raise RuntimeError('rule failed')
-    monkeypatch.setattr(traffic_source, 'record_to_vehicle', broken_rule)
+    monkeypatch.setattr(traffic_feed, 'record_to_vehicle', broken_rule)
     callback(SimpleNamespace(data='3.0,1,80,5,30;55,4.5'))
     assert src.unusable == 1 and 'record 3' in node.warnings[-1]
 

@@ -185,6 +185,10 @@ class SlotFleet:
         """Add vehicles at the end of the stream."""
         self.schedule.extend(vehicles)
 
+    def drop_pending(self) -> int:
+        """Drop the vehicles of the stream not admitted yet; return how many (a live reset)."""
+        return self.schedule.drop_pending()
+
     def _layout(self) -> None:
         """Slot-layout index of every axle of the present vehicles (fleet order)."""
         if self._version == self.fleet.version:

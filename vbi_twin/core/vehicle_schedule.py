@@ -302,6 +302,17 @@ class VehicleSchedule:
             else itertools.chain(rest, vehicles)
         self._exhausted = False
 
+    def drop_pending(self) -> int:
+        """
+        Drop the vehicles of the stream that have not entered yet; return how many.
+
+        For a live source (its vehicles in memory): the stream is empty afterwards, and
+        :meth:`extend` starts it again.  A lazy source (a file) is read to its end.
+        """
+        n = (self._next is not None) + sum(1 for _ in self._source)
+        self._next, self._source, self._exhausted = None, iter(()), True
+        return n
+
     def withdraw(self, name: str) -> None:
         """Take a present vehicle out of the fleet at once (e.g. no room for it downstream)."""
         for i, a in enumerate(self.present):

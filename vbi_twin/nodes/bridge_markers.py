@@ -231,6 +231,8 @@ class MarkerOutputs:
         self.pub = node.create_publisher(MarkerArray, tp.MARKERS, m.SLOW_QOS)
         node.create_subscription(Float64, tp.IMPACT, self._on_impact, m.SLOW_QOS)
         self.node, self._reading_states = node, False
+        # the bridge's run (outputs are made per run): an earlier run's late vehicles not drawn
+        self.run = getattr(getattr(node, 'proto', None), 'run', 1)
         self._states: set = set()
         names = scene.names
         if names and all(_SLOT.match(n) for n in names):
@@ -276,6 +278,9 @@ class MarkerOutputs:
         try:
             doc = json.loads(msg.data)
         except ValueError:
+            return
+        run = doc.get('run', self.run) if isinstance(doc, dict) else self.run
+        if isinstance(run, int) and run < self.run:
             return
         v = self.scene.vehicles.take_admission(doc)
         if v is not None and self._reading_states:

@@ -72,6 +72,7 @@ class MonitorNode(TwinNode):
         self.ids = self.index.ids
         self.state = self._side(self.cfg, model)
         self.base_cfg, self.runs, self.gate = self.cfg, rr.RunFollower(), rr.StepsGate()
+        self.traffic_gate = rr.TrafficGate()    # the traffic announcements of each run
         self.run_results: List[Dict[str, Any]] = []     # of the runs over, in order
         self._resetting = False
         self.run_id = 1                        # the run of self.state
@@ -127,8 +128,7 @@ class MonitorNode(TwinNode):
         self.cfg, self.state, self.run_id = cfg, self._side(cfg, model), self.runs.run
         self.dt = self.state.dt
         log.info(f'run {self.runs.run}: a new crossing list')
-        for k0, (mid, xs, fs) in self.gate.new_run():
-            self.state.take_block(k0, mid, xs, fs)
+        mi.new_run(self.state, self.gate, self.traffic_gate, self.run_id, self.index)
 
     @property
     def finished(self) -> bool:
@@ -170,12 +170,13 @@ class MonitorNode(TwinNode):
 
     def _on_admission(self, msg: String) -> None:
         """Remember the name of a vehicle that takes a slot, from its step on (traffic)."""
-        mi.take_admission(self.state, msg.data)
+        mi.take_admission(self.state, self.traffic_gate, self.run_id, msg.data)
         self._dispatch()
 
     def _on_plan(self, raw: bytes) -> None:
         """Take the static axle loads of the slots (traffic), announced when they change."""
-        mi.take_loads(self.state, self.reader.decode, self.index, self.dt, raw)
+        mi.take_loads(self.state, self.traffic_gate, self.reader.decode, self.index, self.dt,
+                      raw)
         self._dispatch()
 
     # --- outgoing ------------------------------------------------------------------------------
@@ -239,6 +240,7 @@ class MonitorNode(TwinNode):
             self.get_logger().info(f'run {run} over: waiting for the next')
             return
         self.gate.drop_pending()            # (no next run: what was kept for one is stale)
+        self.traffic_gate.drop_pending()
         if self.settings['exit_when_done']:
             self.done = True
 
@@ -271,7 +273,8 @@ class MonitorNode(TwinNode):
         last = self.run_results[-1] if self.run_results and self.state.finished else \
             {**self.state.result(), 'run': self.run_id}
         done = [r for r in self.run_results if r['run'] != last['run']]
-        return {**last, 'runs': done + [last], 'stale_steps_blocks': self.gate.stale}
+        return {**last, 'runs': done + [last], 'stale_steps_blocks': self.gate.stale,
+                'stale_traffic_messages': self.traffic_gate.stale}
 
     def finish(self, interrupted: bool) -> None:
         """Write what the monitor has when the run stopped early (interrupted)."""

@@ -18,7 +18,8 @@ lagging reader holds it back); it learns the end of the run and its drops from
 
 Several truck nodes can run at once, each with its own ``vehicle_subset``.  With
 ``traffic_file`` or ``traffic_topic`` set, the node runs a traffic stream on the slots of the
-configuration instead (:mod:`vbi_twin.nodes.traffic_source`, :mod:`vbi_twin.core.slots`).
+configuration instead (:mod:`vbi_twin.nodes.traffic_source`, :mod:`vbi_twin.core.slots`), again
+in each run the bridge starts (:mod:`vbi_twin.protocol.traffic_feed`).
 """
 
 from __future__ import annotations
@@ -168,19 +169,18 @@ class TruckNode(TwinNode):
 
     def _restart(self) -> None:
         """Start the bridge's new run: the vehicles at their start, the run's configuration."""
-        log, values = self.get_logger(), self._status_values
-        if self.traffic is not None:
-            log.warning('a traffic stream does not restart: this node leaves the new run')
-            self.done = True
-            return
+        log, values, run = self.get_logger(), self._status_values, self.side.runs.run
         try:
             cfg, model = rr.run_model(self.base_cfg, values)
+            # a traffic stream: a feed file again from its start, a live source going on
+            slots = (self.traffic.restart(model, rr.exchange_steps(cfg.solver), run)
+                     if self.traffic is not None else None)
         except ConfigError as exc:
             log.error(f'run {values.get(rr.RUN)}: {exc}: not taking part')
             self.side.done = True
             return
         self.cfg, self.dt = cfg, model.dt
-        self.side = self.side.restarted(model)
+        self.side = self.side.restarted(model, slots)
         self.readout = StateReadout(self.ids, cfg.solver.tyres)
         self._publish_status()
 

@@ -105,7 +105,7 @@ def feed_vehicles(path: str, fmt: str, cfg: VbiConfig, start_gap: float = 5.0,
     """
     Return the vehicles of a traffic feed by name (the names the monitor's crossings carry).
 
-    As the truck node makes them (:mod:`vbi_twin.nodes.traffic_source`): the same records,
+    As the truck node makes them (:mod:`vbi_twin.protocol.traffic_feed`): the same records,
     ``start_gap`` (m, its ``traffic_start_gap``), gravity and vehicle model (its
     ``traffic_vehicle_model``); the records it cannot build are left out as it leaves them.
     """

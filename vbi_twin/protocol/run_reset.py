@@ -25,7 +25,10 @@ delivers in order, so the new run's first message of each writer fences the old 
   surface of the new run, counts one that does not start at its next step ``stale_run``;
 - the monitor takes, after a new run id, no ``/vbi/steps`` block before the new run's step 0;
   a block of step 0 that comes, once a run the bridge holds after is over, before the new run
-  id (another topic) is kept until it comes.
+  id (another topic) is kept until it comes;
+- a traffic stream's announcements (:class:`TrafficGate`): a vehicle's names its run (``run``),
+  the slot loads start again at step 1 in each run of the truck node; the monitor keeps those
+  of a later run until it follows it and drops those of an earlier one.
 
 The functions and classes here read no clock and import no ROS.
 """
@@ -249,3 +252,92 @@ class StepsGate:
 def run_values(run: int, hold: bool, config: str, digest: str) -> Dict[str, object]:
     """Return the run keys of a bridge status."""
     return {RUN: run, HOLD: 'true' if hold else 'false', CONFIG: config, DIGEST: digest}
+
+
+class TrafficGate:
+    """
+    Which traffic announcements belong to the monitor's run (see the module docstring).
+
+    The truck node of a traffic stream announces, on two topics in order, the vehicles that
+    take a slot (``/vbi/traffic/vehicles``, with their ``run``) and the slot loads
+    (``/vbi/traffic/loads``, a stamp of step ``k`` each, rising within a run and starting again
+    at the next: a message not after the one before starts the truck's next run).  The monitor
+    learns of a new run on another topic, before or after these:
+
+    - a vehicle of the run followed is taken; one of an earlier run is stale; one of a later
+      run is kept until the monitor follows that run (no ``run``: the run followed);
+    - after a new run id, loads before the truck's next start are stale (the old run's); a
+      start that comes while the run followed has had loads is the next run's: it is kept,
+      with what follows it, until that run's id comes.
+
+    Attributes
+    ----------
+    stale : int
+        Announcements of an earlier run dropped.
+
+    """
+
+    def __init__(self) -> None:
+        self.stale = 0
+        self._fenced = False            # a new run began: loads wait for the truck's start
+        self._took = False              # the run followed has had loads
+        self._last: Optional[int] = None
+        self._loads: List[Tuple[bool, Any]] = []     # kept: (starts a run, message)
+        self._vehicles: Dict[int, List[Any]] = {}    # kept, by run
+
+    def vehicle(self, doc: Any, followed: int) -> bool:
+        """
+        Whether to take a vehicle announcement (decoded JSON) now, in run ``followed``.
+
+        Raises
+        ------
+        ValueError
+            For a ``run`` that is not a positive integer.
+
+        """
+        run = doc.get('run', followed) if isinstance(doc, dict) else followed
+        if isinstance(run, bool) or not isinstance(run, int) or run < 1:
+            raise ValueError(f'run {run!r}')
+        if run < followed:
+            self.stale += 1
+            return False
+        if run > followed:
+            self._vehicles.setdefault(run, []).append(doc)
+            return False
+        return True
+
+    def loads(self, stamp_ns: int, msg: Any) -> bool:
+        """Whether to take a loads message stamped ``stamp_ns`` (ns) now; else kept or stale."""
+        start = self._last is None or stamp_ns <= self._last
+        self._last = stamp_ns
+        if self._fenced:
+            if not start:
+                self.stale += 1
+                return False
+            self._fenced = False
+        elif self._loads or (start and self._took):
+            self._loads.append((start, msg))
+            return False
+        self._took = True
+        return True
+
+    def new_run(self, run: int) -> Tuple[List[Any], List[Any]]:
+        """
+        Follow run ``run``: return the loads messages and vehicle announcements kept for it.
+
+        The loads are those of the truck's first run kept (a later one stays kept).
+        """
+        cut = next((i for i, (start, _) in enumerate(self._loads) if start and i), None)
+        mine, self._loads = (self._loads, []) if cut is None else (self._loads[:cut],
+                                                                   self._loads[cut:])
+        self._took, self._fenced = bool(mine), not mine
+        for r in [r for r in self._vehicles if r < run]:
+            self.stale += len(self._vehicles.pop(r))
+        return [msg for _, msg in mine], self._vehicles.pop(run, [])
+
+    def drop_pending(self) -> int:
+        """Count what is kept stale (the twin ends with no further run); return how many."""
+        n = len(self._loads) + sum(len(v) for v in self._vehicles.values())
+        self._loads, self._vehicles = [], {}
+        self.stale += n
+        return n

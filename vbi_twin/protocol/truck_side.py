@@ -24,6 +24,7 @@ stay in :class:`~vbi_twin.core.stepper.FleetStepper` and
 
 from __future__ import annotations
 
+from dataclasses import replace
 import math
 from typing import Any, Dict, Optional, Sequence
 
@@ -115,7 +116,7 @@ class TruckSide:
             return out.freeze()
         self.registered, self.t_registered, self.k = True, now, 0
         adm, _ = self.side.boundary(0)
-        out.admissions += adm
+        out.admissions += self._of_run(adm)
         x, xd, loads = self.side.kinematics(0)
         f = self.side.static_loads if loads is None else loads
         if self.state_every:
@@ -200,9 +201,16 @@ class TruckSide:
             out.notes.append(('info', f'bridge {state}: exiting'))
         return out.freeze()
 
-    def restarted(self, model: Any) -> 'TruckSide':
-        """Return the machine of the new run: the vehicles at their start, of ``model``."""
-        vehicles, _, slots, pace, every = self._args
+    def restarted(self, model: Any, slots: Any = None) -> 'TruckSide':
+        """
+        Return the machine of the new run: the vehicles at their start, of ``model``.
+
+        ``slots``: a traffic stream's slots of the new run
+        (:meth:`vbi_twin.protocol.traffic_feed.TrafficFeed.restart`).
+        """
+        vehicles, _, old_slots, pace, every = self._args
+        if old_slots is not None and slots is None:
+            raise ValueError('a traffic stream restarts on the slots of the new run')
         new = TruckSide(model, vehicles, rr.exchange_steps(model.config.solver), slots=slots,
                         pace_rate=pace, state_every=every)
         new.runs, new.rejected, new.stale = self.runs, self.rejected, self.stale
@@ -219,6 +227,11 @@ class TruckSide:
         return max(self.k, 0) + 2 * self.K + 4
 
     # --- inside ------------------------------------------------------------------------------
+    def _of_run(self, admissions: Sequence[Any]) -> list:
+        """Tag the admissions with the run followed (the monitor keeps each to its run)."""
+        run = self.runs.run
+        return [a if a.run == run else replace(a, run=run) for a in admissions]
+
     def _reject(self, reason: str, detail: str, out: OutboxDraft) -> Outbox:
         self.rejected[reason] = self.rejected.get(reason, 0) + 1
         n = sum(self.rejected.values())
@@ -286,7 +299,7 @@ class TruckSide:
         if boundary:
             adm, axles = self.side.boundary(e)
             if adm:     # taken at this boundary: the state row of e is their start (no force)
-                out.admissions += adm
+                out.admissions += self._of_run(adm)
                 xe, vde, _ = self.side.kinematics(e)
                 x[-1, axles], xd[-1, axles] = xe[axles], vde[axles]
         rows = min(e + self.K, self.n_steps) - e

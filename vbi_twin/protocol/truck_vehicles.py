@@ -59,6 +59,8 @@ class Admission:
     body_x_cg: Tuple[float, ...] = ()
     #: Hinge joining body ``i`` to body ``i + 1`` (m behind the front axle).
     hinges: Tuple[float, ...] = ()
+    #: The run of the bridge (``vbi/reset``) the vehicle takes part in.
+    run: int = 1
 
 
 #: ``(axle_bodies, body_x_cg, hinges)`` of :func:`body_layout`.

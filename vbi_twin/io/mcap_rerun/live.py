@@ -53,8 +53,9 @@ class RerunTopicSink:
     through its readout, a traffic slot's from the state's ``<slot>/body<b>/bounce`` and
     ``/pitch`` rows with the bodies of the slot's last ``/vbi/traffic/vehicles``
     announcement at or before the state's step (``axle_bodies``, ``body_x_cg``,
-    ``hinges``); each at the axle positions of ``/vbi/axles`` of the same stamp (the
-    latest ones when that stamp is not seen).
+    ``hinges``; of the latest ``run`` announced: a reset's new run forgets the old one's);
+    each at the axle positions of ``/vbi/axles`` of the same stamp (the latest ones when that
+    stamp is not seen).
 
     """
 
@@ -77,6 +78,7 @@ class RerunTopicSink:
         self._bodies = {vb.vehicle: vb for vb in built[1]} if built is not None else {}
         self._axle_x: 'OrderedDict[float, Dict[str, float]]' = OrderedDict()
         self._slots: Dict[str, List[Tuple[int, Dict[str, Any]]]] = {}
+        self._run = 1               # the run of the announcements kept (vbi/reset: 2, 3, ...)
         self._drawn: Dict[str, bool] = {}
         sink.log_static(())
 
@@ -183,10 +185,18 @@ class RerunTopicSink:
         try:
             doc = json.loads(msg.data)
             entry = (int(doc['step']), doc)
-            anns = self._slots.setdefault(slot_name(int(doc['slot'])), [])
+            slot = slot_name(int(doc['slot']))
+            run = int(doc.get('run', self._run))
         except Exception:  # noqa: BLE001 - a malformed announcement is not drawn
             self.skipped[topic] = self.skipped.get(topic, 0) + 1
             return
+        if run < self._run:         # (a late one of the run before a reset)
+            self.skipped[topic] = self.skipped.get(topic, 0) + 1
+            return
+        if run > self._run:         # vbi/reset: the steps start again, so do the slots
+            self._run = run
+            self._slots.clear()
+        anns = self._slots.setdefault(slot, [])
         anns.append(entry)
         anns.sort(key=lambda e: e[0])
         del anns[:-SLOT_ANNOUNCEMENTS]
