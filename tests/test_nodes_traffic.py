@@ -3,9 +3,10 @@ The live twin runs traffic: feed files through ``vbi-twin launch --traffic`` and
 
 Every node is a real process (LOCALHOST discovery, the session's ROS domain).  The per-crossing
 1+IM of the launched twin must equal the in-process traffic stream of the same vehicles (the
-same scheme: blocks of one step, the staggered scheme), and bad records are skipped and
-counted.  What the truck's protocol machine does with the slots is tested in memory
-(tests/test_protocol_truck.py).
+same scheme: blocks of one step, the staggered scheme), bad records are skipped and counted,
+and a second run (``--runs 2``) replays a feed file to the same results.  What the truck's
+protocol machine does with the slots is tested in memory (tests/test_protocol_truck.py, across
+a reset tests/test_traffic_restart.py).
 """
 
 import csv
