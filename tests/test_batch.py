@@ -58,7 +58,7 @@ def test_batch_equals_one_by_one(coupling):
     assert len({batch_key(m) for m in models}) == 1
     assert len({m.n_steps for m in models}) > 1              # run lengths differ
     assert len({m.fleet.n_axles for m in models}) > 1        # so do the axle counts
-    got = simulate_batch(cfgs, models)
+    got = simulate_batch(cfgs, models, min_batch=2)
     for res, cfg, model in zip(got, cfgs, models):
         _assert_same(res, simulate(cfg, model))
     assert all(np.isfinite(r.impact_factor) for r in got)
@@ -84,7 +84,7 @@ def test_another_soil_is_its_own_group():
     mixed = [cfgs[0], soft, cfgs[1], cfgs[2]]
     models = [build_model(c) for c in mixed]
     assert len({batch_key(m) for m in models}) == 2
-    got = simulate_batch(mixed, models)
+    got = simulate_batch(mixed, models, min_batch=2)
     for res, cfg, model in zip(got, mixed, models):
         _assert_same(res, simulate(cfg, model))
     assert abs(got[1].impact_factor - got[3].impact_factor) > 1e-6   # the soil counts
@@ -96,7 +96,7 @@ def test_tyres_batch_too():
     cfgs = _configs('block', ['solver.tyres=true'])[:3]
     models = [build_model(c) for c in cfgs]
     assert models[0].fleet.tyred.any()
-    for res, cfg, model in zip(simulate_batch(cfgs, models), cfgs, models):
+    for res, cfg, model in zip(simulate_batch(cfgs, models, min_batch=2), cfgs, models):
         _assert_same(res, simulate(cfg, model))
 
 
@@ -116,9 +116,9 @@ def test_pure_python_batch_kernel_matches_compiled(monkeypatch):
         pytest.skip('the kernels already run as pure Python')
     cfgs = _configs('block', ['solver.block_steps=4'])[:2]
     models = [dataclasses.replace(build_model(c), n_steps=n) for c, n in zip(cfgs, (30, 23))]
-    compiled = simulate_batch(cfgs, models)
+    compiled = simulate_batch(cfgs, models, min_batch=2)
     monkeypatch.setattr(batch, 'run_batch', batched.run_batch.py_func)
-    reference = simulate_batch(cfgs, models)
+    reference = simulate_batch(cfgs, models, min_batch=2)
     for res, ref in zip(reference, compiled):
         _assert_same(res, ref)
 
@@ -154,3 +154,24 @@ def test_sensors_and_rigid_bodies_batch_too():
         assert set(res.sensors) == {'d_q', 'a_mid', 's1'}
         for name, want in ref.sensors.items():
             assert np.array_equal(res.sensors[name], want), name
+
+
+@pytest.mark.parametrize('coupling', ['staggered', 'block'])
+def test_groups_too_small_to_pay_run_one_by_one(monkeypatch, coupling):
+    """Below ``MIN_BATCH`` of the coupling a group runs as single runs, with the same rows."""
+    cfg = _configs(coupling)[2]
+    model = dataclasses.replace(build_model(cfg), n_steps=60)
+    sizes = []
+    real = batch.simulate_group
+    monkeypatch.setattr(batch, 'simulate_group', lambda ms: sizes.append(len(ms)) or real(ms))
+    smallest = batch.MIN_BATCH[coupling]
+    assert smallest >= 2
+    for n in (1, smallest - 1, smallest):
+        got = simulate_batch([cfg] * n, [model] * n)
+        ref = simulate(cfg, model)
+        for res in got:
+            assert np.array_equal(res.deck_mid, ref.deck_mid)
+    assert sizes == [smallest]
+    simulate_batch([cfg] * 2, [model] * 2, min_batch=2)
+    assert sizes == [smallest, 2]
+    assert batch.batch_pays([model] * 3, min_batch=1) and not batch.batch_pays([model], 1)

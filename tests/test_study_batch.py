@@ -37,7 +37,7 @@ def test_batched_chunk_csv_is_byte_identical_to_one_by_one(tmp_path, monkeypatch
     cases = plan.cases
     one_by_one = [study.run_case(c) for c in cases]
     calls = _count_groups(monkeypatch)
-    batched = study.run_chunk(cases)
+    batched = study.run_chunk(cases, min_batch=2)
     assert max(calls) > 1                                 # cases did share a batch
     assert sum(calls) == len({study.run_key(c) for c in cases})   # none ran on its own
     assert [r.index for r in batched] == [c.index for c in cases]
@@ -57,7 +57,7 @@ def test_diagnostics_starts_and_iterated_fall_back_one_by_one(tmp_path, monkeypa
     assert 'dropped' in starts and len(starts) > 1
     one_by_one = [study.run_case(c) for c in cases]
     calls = _count_groups(monkeypatch)
-    batched = study.run_chunk(cases)
+    batched = study.run_chunk(cases, min_batch=2)
     alone = [c for c in cases
              if c.start == 'dropped' or batch.not_batched(study_run._model_of(c))]
     assert len(alone) >= 2 and 1 < max(calls) and sum(calls) <= len(cases) - len(alone)
@@ -79,7 +79,7 @@ def test_cases_that_need_the_same_run_take_it_once(tmp_path, monkeypatch):
     alone = []
     real = study_run._simulate
     monkeypatch.setattr(study_run, '_simulate', lambda c, m: alone.append(c) or real(c, m))
-    batched = study.run_chunk(cases)
+    batched = study.run_chunk(cases, min_batch=2)
     assert sum(calls) + len(alone) == len(keys)           # each run taken once
     assert [r.index for r in batched] == [c.index for c in cases]
     assert _csv_bytes(tmp_path, 'a.csv', batched) == _csv_bytes(tmp_path, 'b.csv', one_by_one)

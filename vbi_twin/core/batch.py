@@ -9,7 +9,8 @@ one banded multi-right-hand-side solve per step for the whole group, each scenar
 own fleet (speeds, loads, axle counts), profile and run length.  Each result equals the one
 :func:`~vbi_twin.core.simulate.simulate` gives for its configuration bit for bit (the
 same operations in the same order; tested).  A group runs its scenarios longest first;
-:func:`simulate_batch` runs a group of one as the single run.
+:func:`simulate_batch` runs a group smaller than :data:`MIN_BATCH` one by one, as single
+runs: below that size a batch costs more per scenario-step than the single run.
 
 Not batched, and run one by one with :func:`simulate` instead (logged, and refused with
 ``fallback=False``): the iterated coupling and tensionless slabs (both need per-scenario
@@ -37,7 +38,15 @@ from vbi_twin.core.simulate import Result, result_of_run, run_probes, simulate
 
 _LOG = logging.getLogger(__name__)
 
-__all__ = ['batch_key', 'not_batched', 'run_probes', 'simulate_batch', 'simulate_group']
+__all__ = ['MIN_BATCH', 'batch_key', 'batch_pays', 'not_batched', 'run_probes',
+           'simulate_batch', 'simulate_group']
+
+#: The smallest group, by coupling, that steps faster batched than one by one.  Measured on the
+#: case study (``vbi-twin bench --batch B``, 2026-12-18, quiet 2-core machine): block coupling
+#: B = 7 costs 1.05 x and B = 8 0.88 x the single run per scenario-step; staggered B = 3
+#: 1.04 x, B = 5 0.84 x.  A smaller structure gains earlier (the Yang et al. 2004 beam: block
+#: B = 4 0.99 x, staggered B = 2 1.08 x), so these are on the safe side for it.
+MIN_BATCH = {'block': 8, 'staggered': 4}
 
 
 def not_batched(model: Model) -> Optional[str]:
@@ -47,6 +56,20 @@ def not_batched(model: Model) -> Optional[str]:
     if tensionless.contact_model_of(model) is not None:
         return 'tensionless slabs (per-scenario contact and refactorizations)'
     return None
+
+
+def batch_pays(models: Sequence[Model], min_batch: Optional[int] = None) -> bool:
+    """
+    Whether the models of one group step faster batched than one by one.
+
+    ``min_batch`` is the smallest group to batch (default :data:`MIN_BATCH` of the group's
+    coupling); a group of one is never batched.
+    """
+    if not models:
+        return False
+    if min_batch is None:
+        min_batch = MIN_BATCH.get(models[0].config.solver.coupling, 2)
+    return len(models) >= max(int(min_batch), 2)
 
 
 def batch_key(model: Model) -> str:
@@ -161,7 +184,7 @@ def _run_group(models: Sequence[Model], positions: Sequence[int]) -> List[Result
 
 
 def simulate_batch(cfgs: Sequence[VbiConfig], models: Optional[Sequence[Model]] = None, *,
-                   fallback: bool = True) -> List[Result]:
+                   fallback: bool = True, min_batch: Optional[int] = None) -> List[Result]:
     """
     Run the crossings of ``cfgs`` from rest, batched by structural model; results in order.
 
@@ -174,6 +197,9 @@ def simulate_batch(cfgs: Sequence[VbiConfig], models: Optional[Sequence[Model]] 
     fallback : bool
         Run a configuration that cannot be batched (:func:`not_batched`) one by one with
         :func:`simulate` (logged at INFO); False refuses it.
+    min_batch : int, optional
+        The smallest group run batched (:func:`batch_pays`; default :data:`MIN_BATCH` of
+        the coupling); smaller groups run one by one, with the same numbers.
 
     Raises
     ------
@@ -199,10 +225,12 @@ def simulate_batch(cfgs: Sequence[VbiConfig], models: Optional[Sequence[Model]] 
             _LOG.info('configuration %d runs on its own, not batched: %s', i, why)
             results[i] = simulate(cfgs[i], m)
     for idx in groups.values():
-        if len(idx) == 1:               # a batch of one costs more than the single run
-            results[idx[0]] = simulate(cfgs[idx[0]], models[idx[0]])
+        group = [models[i] for i in idx]
+        if not batch_pays(group, min_batch):    # a small batch costs more than single runs
+            for i in idx:
+                results[i] = simulate(cfgs[i], models[i])
             continue
-        for i, res in zip(idx, simulate_group([models[i] for i in idx])):
+        for i, res in zip(idx, simulate_group(group)):
             results[i] = res
     _LOG.debug('%d configurations in %d batched groups', len(cfgs), len(groups))
     return [r for r in results if r is not None]

@@ -19,7 +19,7 @@ from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from vbi_twin.core.batch import batch_key, not_batched, simulate_group
+from vbi_twin.core.batch import batch_key, batch_pays, not_batched, simulate_group
 from vbi_twin.core.config import VbiConfig
 from vbi_twin.core.foundation import foundation_for
 from vbi_twin.core.impact import impact_factor
@@ -200,15 +200,16 @@ def _finish(cases: Sequence[Case], idx: Sequence[int], model: Model, res: Result
         out[i] = replace(r, cpu_s=(cpu_s if n == 0 else 0.0) + time.process_time() - t0)
 
 
-def run_chunk(cases: Sequence[Case]) -> List[CaseResult]:
+def run_chunk(cases: Sequence[Case], min_batch: Optional[int] = None) -> List[CaseResult]:
     """
     Run cases in this process and return their results in order.
 
     Cases with the same :func:`~.spec.run_key` take one run.  Those whose models share
     :func:`~vbi_twin.core.batch.batch_key` run together in batches of at most :data:`BATCH`
     (:func:`~vbi_twin.core.batch.simulate_group`); the ``dropped`` start, the iterated
-    coupling and tensionless slabs run one by one.  The rows are those of :func:`run_case`,
-    byte for byte.
+    coupling, tensionless slabs and batches too small to pay
+    (:func:`~vbi_twin.core.batch.batch_pays`, ``min_batch``) run one by one.  The rows are
+    those of :func:`run_case`, byte for byte.
     """
     out: List[Optional[CaseResult]] = [None] * len(cases)
     twins: Dict[tuple, List[int]] = {}
@@ -229,10 +230,11 @@ def run_chunk(cases: Sequence[Case]) -> List[CaseResult]:
         for k in range(0, len(members), BATCH):
             part = members[k:k + BATCH]
             t0 = time.process_time()
-            if len(part) == 1:          # a batch of one costs more than the single run
-                idx, model, built = part[0]
-                res = _simulate(cases[idx[0]], model)
-                _finish(cases, idx, model, res, out, built + time.process_time() - t0)
+            if not batch_pays([m for _, m, _ in part], min_batch):
+                for idx, model, built in part:   # a small batch costs more than single runs
+                    t0 = time.process_time()
+                    res = _simulate(cases[idx[0]], model)
+                    _finish(cases, idx, model, res, out, built + time.process_time() - t0)
                 continue
             results = simulate_group([m for _, m, _ in part])
             per_step = (time.process_time() - t0) / sum(m.n_steps for _, m, _ in part)
