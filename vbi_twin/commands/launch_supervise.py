@@ -3,7 +3,8 @@ The node processes of a ``vbi-twin launch`` run: start, watch until the run ends
 
 :func:`start_node` starts a node in its own process group (SIGTERM to it when the launcher
 dies), :func:`supervise` watches exit codes and heartbeats until the run ends and says why,
-:func:`stop_nodes` stops what is left (SIGTERM, then SIGKILL after the kill timeout).
+:func:`stop_nodes` stops what is left (SIGTERM, then SIGKILL after the kill timeout).  A node
+found hung is first asked for its threads' Python stacks (:func:`ask_stacks`).
 """
 
 from __future__ import annotations
@@ -20,9 +21,15 @@ from typing import Any, Dict, List, Optional
 
 from vbi_twin.commands.launch_plan import NodeSpec
 from vbi_twin.commands.launch_result import BRIDGE, ESTIMATOR, MONITOR, RECORDER
+from vbi_twin.nodes.stack_dump import STACK_SIGNAL
 
 #: Wall seconds the monitor may take to finish after the bridge.
 FINISH_TIMEOUT = 90.0
+#: Wall seconds a hung node is given to write its stacks before the nodes are stopped.
+STACK_WAIT_S = 0.5
+#: What the launcher says about a hung node after its heartbeat and its stacks.
+KNOWN_CAUSE = ("a known cause is Fast DDS's shared-memory transport blocked by a node killed "
+               'with SIGKILL')
 
 
 #: Fast DDS environment variables naming an XML profiles file (Fast DDS 2.x and 3.x).
@@ -222,7 +229,9 @@ def supervise(nodes: List[NodeSpec], args: argparse.Namespace, stop: Interrupt) 
             # one more heartbeat period so that the bridge, the usual cause, is the one named
             stalled = _stalled(s, args, time.monotonic() - t0, 0.0 if s is bridge else 1.0)
             if stalled:
-                return 1, stalled
+                hung = ' is hung ' in stalled
+                return 1, '; '.join([stalled, ask_stacks(s, args)]
+                                    + [KNOWN_CAUSE] * hung) + ': stopping the nodes'
         time.sleep(0.05)
 
 
@@ -239,14 +248,56 @@ def _stalled(spec: NodeSpec, args: argparse.Namespace, elapsed: float,
         # not written yet: the node is still starting (imports, model)
         if elapsed < args.start_timeout + args.stall_timeout:
             return ''
-        return f'{spec.name} never started its executor: stopping the nodes'
+        return f'{spec.name} never started its executor'
     # 'starting': the node is still building its model (imports, numba) before its executor
     # runs, which takes long on a loaded machine: that phase has --start-timeout
     if age <= (args.start_timeout if last == 'starting' else args.stall_timeout + extra):
         return ''
-    return (f'{spec.name} is hung (no heartbeat for {age:.0f} s, last: {last}); a known cause '
-            'is Fast DDS\'s shared-memory transport blocked by a node killed with SIGKILL: '
-            'stopping the nodes')
+    return f'{spec.name} is hung (no heartbeat for {age:.0f} s, last: {last})'
+
+
+def ask_stacks(spec: NodeSpec, args: argparse.Namespace) -> str:
+    """
+    Ask a hung node for its threads' Python stacks; return where they are, for the message.
+
+    The node (the process the launcher started, by its pid; not its group) gets
+    :data:`~vbi_twin.nodes.stack_dump.STACK_SIGNAL` only if it catches it (Linux:
+    ``/proc/<pid>/status``): its default action would kill a node that has not registered
+    the handler yet.  The stacks go to the node's stderr, which is the launcher's: status lines
+    before and after them name the node.  The launcher waits :data:`STACK_WAIT_S` for them.
+    """
+    proc = spec.proc
+    if proc is None or proc.poll() is not None:   # not reaped before poll(): still our child
+        return 'no Python stacks: the process has exited'
+    pid = proc.pid
+    state, caught = _proc_signals(pid)
+    if state in ('T', 't'):
+        return f'no Python stacks: pid {pid} is stopped (SIGSTOP or a debugger)'
+    if STACK_SIGNAL is None or not caught & (1 << (STACK_SIGNAL - 1)):
+        return f'no Python stacks: pid {pid} does not catch SIGUSR1'
+    status(args, f'Python stacks of {spec.name} (pid {pid}), which looks hung:')
+    try:
+        os.kill(pid, STACK_SIGNAL)
+    except ProcessLookupError:
+        return 'no Python stacks: the process has exited'
+    time.sleep(STACK_WAIT_S)
+    status(args, f'end of the Python stacks of {spec.name} (pid {pid})')
+    return f'the Python stacks of its threads (pid {pid}, SIGUSR1) are in the log above'
+
+
+def _proc_signals(pid: int) -> tuple:
+    """Return a process's state letter and its mask of caught signals (``('', 0)``: unknown)."""
+    state, caught = '', 0
+    try:
+        for line in Path(f'/proc/{pid}/status').read_text().splitlines():
+            key, _, value = line.partition(':')
+            if key == 'State':
+                state = value.split()[0] if value.split() else ''
+            elif key == 'SigCgt':
+                caught = int(value.strip(), 16)
+    except (OSError, ValueError):
+        pass
+    return state, caught
 
 
 def _await_exit(nodes: List[NodeSpec], timeout: float) -> None:

@@ -9,7 +9,7 @@ cross-process round trip, which bounds the lockstep speed); ``executor: single``
 1 kHz ``/clock`` and sim-time timers.
 
 SIGINT and SIGTERM stop a node: its loop ends, it writes its result file and exits 0, with
-at most one line of log (``stopped``).
+at most one line of log (``stopped``).  SIGUSR1 prints all threads' Python stacks on stderr.
 
 Exit codes: 0 done or stopped on request, 1 a failure at run time, 2 a bad parameter.
 """
@@ -34,6 +34,7 @@ from vbi_twin.core.config import VbiConfig
 from vbi_twin.core.errors import ConfigError, VbiError
 from vbi_twin.nodes.params import (choice, declare_config, declare_overrides, declare_settings,
                                    Setting, text, unknown_parameters)
+from vbi_twin.nodes.stack_dump import enable_stack_dump
 from vbi_twin.protocol.result_file import write_json
 from vbi_twin.topics import nodes_in_namespace, relative, resolve, status_name
 
@@ -206,6 +207,7 @@ def run(factory: Callable[[], TwinNode], program: str,
 
     """
     logger = rclpy.logging.get_logger(program)
+    enable_stack_dump()
     with _StopOnSignal() as stop:
         try:
             rclpy.init(args=args if args is not None else sys.argv,
