@@ -51,18 +51,30 @@ class Client:
         while time.monotonic() < end:
             self.executor.spin_once(timeout_sec=0.01)
 
-    def call(self, srv_type, name, request, timeout=10.0):
+    def ready(self, srv_type, name, timeout=10.0):
+        """Return a client of service ``name`` once the service is there."""
         cli = self.node.create_client(srv_type, name)
         end = time.monotonic() + timeout
         while not cli.service_is_ready():
             assert time.monotonic() < end, f'no service {name}'
             self.spin(0.05)
+        return cli
+
+    def ask(self, cli, request, timeout=10.0):
+        """Call the service of a :meth:`ready` client; return the answer."""
+        end = time.monotonic() + timeout
         future = cli.call_async(request)
         while not future.done():
-            assert time.monotonic() < end, f'no answer from {name}'
+            assert time.monotonic() < end, f'no answer from {cli.srv_name}'
             self.executor.spin_once(timeout_sec=0.01)
-        self.node.destroy_client(cli)
         return future.result()
+
+    def call(self, srv_type, name, request, timeout=10.0):
+        cli = self.ready(srv_type, name, timeout)
+        try:
+            return self.ask(cli, request, timeout)
+        finally:
+            self.node.destroy_client(cli)
 
     def set_parameter(self, node, name, value):
         from rcl_interfaces.srv import SetParameters

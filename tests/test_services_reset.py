@@ -124,14 +124,22 @@ def test_load_config_changes_the_next_run(ros_domain_id, tmp_path):
 
 def test_a_reset_part_way_starts_the_run_again(ros_domain_id):
     """Realtime: run 1 stopped part way (kept, incomplete); run 2 is the whole run."""
+    from std_srvs.srv import Trigger
     proc = launch(ros_domain_id, '--serve', '--runs', '2', '--mode', 'realtime', '--rate', '1')
     client = Client()
     try:
         end = time.monotonic() + 90.0
-        while not client.clock or client.clock[-1][1] < 0.8:
-            assert time.monotonic() < end and proc.poll() is None, 'run 1 did not go on'
+        while not client.clock:
+            assert time.monotonic() < end and proc.poll() is None, 'run 1 did not start'
             client.spin(0.05)
-        answer = client.trigger('/vbi/reset')
+        reset = client.ready(Trigger, '/vbi/reset')      # (matched before it is needed)
+        while client.clock[-1][1] < 0.8:
+            assert time.monotonic() < end and proc.poll() is None, 'run 1 did not go on'
+            client.spin(0.01)
+        # on a loaded machine this process may see the bridge's /clock only a second or two
+        # into the run: the reset then comes later than 0.8 s, but promptly after this time
+        seen = client.clock[-1][1]
+        answer = client.ask(reset, Trigger.Request())
         assert answer.success and '(running): run 2 starts at step 0' in answer.message
         out, err = proc.communicate(timeout=60)
     finally:
@@ -142,7 +150,7 @@ def test_a_reset_part_way_starts_the_run_again(ros_domain_id):
     assert proc.returncode == 0, err
     res = json.loads(out)
     first, second = res['runs']
-    assert not first['complete'] and 0.8 <= first['steps'] * 1e-3 < 2.0
+    assert not first['complete'] and 0.8 <= first['steps'] * 1e-3 < seen + 0.5
     assert second['complete'] and second['steps'] == res['twin']['steps_planned']
     ref = simulate(load_config(YANG, SETS)).summary()
     assert second['impact_factor'] == pytest.approx(ref['impact_factor'], rel=REL)
