@@ -311,4 +311,6 @@ def test_hung_bridge_is_detected_and_everything_stopped(ros_domain_id):
     rc, res, err = run.finish()
     assert rc == 1, err
     assert 'vbi_bridge is hung (no heartbeat' in err
+    # a stopped process is not asked for its stacks (SIGUSR1 would wait for its SIGCONT)
+    assert f'no Python stacks: pid {pids["vbi_bridge"]} is stopped (SIGSTOP' in err
     assert not any(alive(p) for p in pids.values())
