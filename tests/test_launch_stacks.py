@@ -57,9 +57,9 @@ def _args():
     return argparse.Namespace(start_timeout=60.0, stall_timeout=5.0, timeout=0.0, quiet=False)
 
 
-def _hung_monitor(tmp_path, handler=True):
-    """Start the fake monitor; return its spec (heartbeat made 30 s old) and its stderr file."""
-    beat, log = tmp_path / 'monitor.alive', tmp_path / 'monitor.err'
+def _hung_monitor(tmp_path, handler=True, name=MONITOR, age=30.0):
+    """Start a fake node; return its spec (heartbeat made ``age`` s old) and its stderr file."""
+    beat, log = tmp_path / f'{name}.alive', tmp_path / f'{name}.err'
     with open(log, 'w') as err:
         proc = subprocess.Popen([sys.executable, '-c', CHILD, str(beat),
                                  'handler' if handler else 'none'],
@@ -69,9 +69,9 @@ def _hung_monitor(tmp_path, handler=True):
     while not (beat.exists() and beat.read_text()):
         assert time.monotonic() < end and proc.poll() is None, 'the child did not start'
         time.sleep(0.02)
-    old = time.time() - 30.0
+    old = time.time() - age
     os.utime(beat, (old, old))
-    spec = NodeSpec(MONITOR, 'monitor_node', {'heartbeat_file': str(beat)}, '')
+    spec = NodeSpec(name, 'monitor_node', {'heartbeat_file': str(beat)}, '')
     spec.proc, spec.pid = proc, proc.pid
     return spec, log
 
@@ -156,3 +156,21 @@ def test_a_stopped_node_is_not_asked(tmp_path):
     assert rc == 1
     assert f'no Python stacks: pid {monitor.proc.pid} is stopped (SIGSTOP' in reason
     assert 'most recent call first' not in dump
+
+
+@pytest.mark.integration
+def test_the_nodes_beside_a_hung_one_are_asked_too(tmp_path, capsys):
+    monitor, log = _hung_monitor(tmp_path)
+    bridge, bridge_log = _hung_monitor(tmp_path, name=BRIDGE, age=0.0)   # beating
+    try:
+        rc, reason = supervise([bridge, monitor], _args(), _NoStop())
+        assert monitor.proc.poll() is None and bridge.proc.poll() is None
+    finally:
+        _end(monitor.proc)
+        _end(bridge.proc)
+    assert rc == 1 and reason.startswith('vbi_monitor is hung ')
+    assert f'so are those of {BRIDGE}' in reason
+    assert 'blocked_in_a_publish' in log.read_text()
+    assert 'blocked_in_a_publish' in bridge_log.read_text()
+    err = capsys.readouterr().err
+    assert f'Python stacks of {BRIDGE} (pid {bridge.proc.pid}), beside it:' in err

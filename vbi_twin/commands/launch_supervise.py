@@ -230,8 +230,13 @@ def supervise(nodes: List[NodeSpec], args: argparse.Namespace, stop: Interrupt) 
             stalled = _stalled(s, args, time.monotonic() - t0, 0.0 if s is bridge else 1.0)
             if stalled:
                 hung = ' is hung ' in stalled
-                return 1, '; '.join([stalled, ask_stacks(s, args)]
-                                    + [KNOWN_CAUSE] * hung) + ': stopping the nodes'
+                parts = [stalled, ask_stacks(s, args)]
+                # what the others were doing then (a node blocked in DDS waits on a peer)
+                also = [o.name for o in enders if o is not s and o.exit_code is None
+                        and ask_stacks(o, args, 'beside it').startswith('the Python')]
+                if also:
+                    parts.append(f'so are those of {", ".join(also)}')
+                return 1, '; '.join(parts + [KNOWN_CAUSE] * hung) + ': stopping the nodes'
         time.sleep(0.05)
 
 
@@ -256,9 +261,11 @@ def _stalled(spec: NodeSpec, args: argparse.Namespace, elapsed: float,
     return f'{spec.name} is hung (no heartbeat for {age:.0f} s, last: {last})'
 
 
-def ask_stacks(spec: NodeSpec, args: argparse.Namespace) -> str:
+def ask_stacks(spec: NodeSpec, args: argparse.Namespace, why: str = 'which looks hung') -> str:
     """
-    Ask a hung node for its threads' Python stacks; return where they are, for the message.
+    Ask a node for its threads' Python stacks; return where they are, for the message.
+
+    ``why`` is said in the status line before them (the hung node's, or one beside it).
 
     The node (the process the launcher started, by its pid; not its group) gets
     :data:`~vbi_twin.nodes.stack_dump.STACK_SIGNAL` only if it catches it (Linux:
@@ -270,12 +277,14 @@ def ask_stacks(spec: NodeSpec, args: argparse.Namespace) -> str:
     if proc is None or proc.poll() is not None:   # not reaped before poll(): still our child
         return 'no Python stacks: the process has exited'
     pid = proc.pid
+    if not pid or pid < 0:                        # never a process group
+        return 'no Python stacks: no process id'
     state, caught = _proc_signals(pid)
     if state in ('T', 't'):
         return f'no Python stacks: pid {pid} is stopped (SIGSTOP or a debugger)'
     if STACK_SIGNAL is None or not caught & (1 << (STACK_SIGNAL - 1)):
         return f'no Python stacks: pid {pid} does not catch SIGUSR1'
-    status(args, f'Python stacks of {spec.name} (pid {pid}), which looks hung:')
+    status(args, f'Python stacks of {spec.name} (pid {pid}), {why}:')
     try:
         os.kill(pid, STACK_SIGNAL)
     except ProcessLookupError:
