@@ -17,7 +17,7 @@ import signal
 import subprocess
 import sys
 import time
-from typing import Any, Dict, List, Optional
+from typing import Any, Dict, List, Optional, Tuple
 
 from vbi_twin.commands.launch_plan import NodeSpec
 from vbi_twin.commands.launch_result import BRIDGE, ESTIMATOR, MONITOR, RECORDER
@@ -227,13 +227,13 @@ def supervise(nodes: List[NodeSpec], args: argparse.Namespace, stop: Interrupt) 
         for s in enders:
             # a stopped bridge can block the monitor and the recorder in DDS too: give them
             # one more heartbeat period so that the bridge, the usual cause, is the one named
-            stalled = _stalled(s, args, time.monotonic() - t0, 0.0 if s is bridge else 1.0)
+            stalled, hung = _stalled(s, args, time.monotonic() - t0,
+                                     0.0 if s is bridge else 1.0)
             if stalled:
-                hung = ' is hung ' in stalled
-                parts = [stalled, ask_stacks(s, args)]
+                parts = [stalled, ask_stacks(s, args)[1]]
                 # what the others were doing then (a node blocked in DDS waits on a peer)
                 also = [o.name for o in enders if o is not s and o.exit_code is None
-                        and ask_stacks(o, args, 'beside it').startswith('the Python')]
+                        and ask_stacks(o, args, 'beside it')[0]]
                 if also:
                     parts.append(f'so are those of {", ".join(also)}')
                 return 1, '; '.join(parts + [KNOWN_CAUSE] * hung) + ': stopping the nodes'
@@ -241,10 +241,15 @@ def supervise(nodes: List[NodeSpec], args: argparse.Namespace, stop: Interrupt) 
 
 
 def _stalled(spec: NodeSpec, args: argparse.Namespace, elapsed: float,
-             extra: float = 0.0) -> str:
-    """Return why a running node counts as hung (heartbeat older than --stall-timeout), or ''."""
+             extra: float = 0.0) -> Tuple[str, bool]:
+    """
+    Return why a running node counts as stalled (``''``: it does not), and whether it is hung.
+
+    Hung: its heartbeat is older than --stall-timeout; else stalled only if it never started
+    its executor.
+    """
     if spec.exit_code is not None:
-        return ''
+        return '', False
     beat = Path(spec.settings['heartbeat_file'])
     try:
         age = time.time() - beat.stat().st_mtime
@@ -252,18 +257,19 @@ def _stalled(spec: NodeSpec, args: argparse.Namespace, elapsed: float,
     except OSError:
         # not written yet: the node is still starting (imports, model)
         if elapsed < args.start_timeout + args.stall_timeout:
-            return ''
-        return f'{spec.name} never started its executor'
+            return '', False
+        return f'{spec.name} never started its executor', False
     # 'starting': the node is still building its model (imports, numba) before its executor
     # runs, which takes long on a loaded machine: that phase has --start-timeout
     if age <= (args.start_timeout if last == 'starting' else args.stall_timeout + extra):
-        return ''
-    return f'{spec.name} is hung (no heartbeat for {age:.0f} s, last: {last})'
+        return '', False
+    return f'{spec.name} is hung (no heartbeat for {age:.0f} s, last: {last})', True
 
 
-def ask_stacks(spec: NodeSpec, args: argparse.Namespace, why: str = 'which looks hung') -> str:
+def ask_stacks(spec: NodeSpec, args: argparse.Namespace,
+               why: str = 'which looks hung') -> Tuple[bool, str]:
     """
-    Ask a node for its threads' Python stacks; return where they are, for the message.
+    Ask a node for its threads' Python stacks; return whether it was asked, and what to say.
 
     ``why`` is said in the status line before them (the hung node's, or one beside it).
 
@@ -275,23 +281,23 @@ def ask_stacks(spec: NodeSpec, args: argparse.Namespace, why: str = 'which looks
     """
     proc = spec.proc
     if proc is None or proc.poll() is not None:   # not reaped before poll(): still our child
-        return 'no Python stacks: the process has exited'
+        return False, 'no Python stacks: the process has exited'
     pid = proc.pid
     if not pid or pid < 0:                        # never a process group
-        return 'no Python stacks: no process id'
+        return False, 'no Python stacks: no process id'
     state, caught = _proc_signals(pid)
     if state in ('T', 't'):
-        return f'no Python stacks: pid {pid} is stopped (SIGSTOP or a debugger)'
+        return False, f'no Python stacks: pid {pid} is stopped (SIGSTOP or a debugger)'
     if STACK_SIGNAL is None or not caught & (1 << (STACK_SIGNAL - 1)):
-        return f'no Python stacks: pid {pid} does not catch SIGUSR1'
+        return False, f'no Python stacks: pid {pid} does not catch SIGUSR1'
     status(args, f'Python stacks of {spec.name} (pid {pid}), {why}:')
     try:
         os.kill(pid, STACK_SIGNAL)
     except ProcessLookupError:
-        return 'no Python stacks: the process has exited'
+        return False, 'no Python stacks: the process has exited'
     time.sleep(STACK_WAIT_S)
     status(args, f'end of the Python stacks of {spec.name} (pid {pid})')
-    return f'the Python stacks of its threads (pid {pid}, SIGUSR1) are in the log above'
+    return True, f'the Python stacks of its threads (pid {pid}, SIGUSR1) are in the log above'
 
 
 def _proc_signals(pid: int) -> tuple:
