@@ -139,23 +139,23 @@ def test_live_source_survives_anything_parse_or_the_rule_raises(live_source, mon
     (callback,) = node.callbacks
     callback(SimpleNamespace(data='1.0,1,80,9,' + '5' * 1_000_000 + ',4.0'))   # 1 MB
     callback(SimpleNamespace(data='2.0,1,80,5,30;55,4.5'))                    # good
-    assert src.stats.rejected == {'size': 1} and src.stats.accepted == 1
+    assert src.feed.stats.rejected == {'size': 1} and src.feed.stats.accepted == 1
 
     def broken_rule(*args, **kw):
         raise RuntimeError('rule failed')
     monkeypatch.setattr(traffic_feed, 'record_to_vehicle', broken_rule)
     callback(SimpleNamespace(data='3.0,1,80,5,30;55,4.5'))
-    assert src.unusable == 1 and 'record 3' in node.warnings[-1]
+    assert src.feed.unusable == 1 and 'record 3' in node.warnings[-1]
 
     def broken_parse(line):
-        src.live.number += 1
-        src.live.stats.lines += 1
+        src.feed.live.number += 1
+        src.feed.live.stats.lines += 1
         raise MemoryError('parse failed')
-    monkeypatch.setattr(src.live, 'parse', broken_parse)
+    monkeypatch.setattr(src.feed.live, 'parse', broken_parse)
     callback(SimpleNamespace(data='4.0,1,80,5,30;55,4.5'))
-    assert src.stats.rejected == {'size': 1, 'format': 1}
+    assert src.feed.stats.rejected == {'size': 1, 'format': 1}
     assert 'record 4' in node.warnings[-1] and 'parse failed' in node.warnings[-1]
-    assert src.rejected == 3 and _counts_add_up(src.stats)
+    assert src.rejected == 3 and _counts_add_up(src.feed.stats)
 
 
 # 2. byte order mark ------------------------------------------------------------------------

@@ -35,7 +35,6 @@ run lags the drawn step by the monitor's delay.
 from __future__ import annotations
 
 import json
-import re
 from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
@@ -47,6 +46,7 @@ from vbi_twin import topics as tp
 from vbi_twin.nodes import messages as m
 from vbi_twin.nodes.marker_vehicles import AXLE_D, axle_bodies, BODY_H, VehicleBoxes
 from vbi_twin.nodes.params import number, Setting
+from vbi_twin.protocol.blocks import SLOT_NAME
 
 #: The bridge node's settings of the markers.
 MARKER_SETTINGS = (
@@ -56,7 +56,6 @@ MARKER_SETTINGS = (
             number(0.0, 1000.0)),
 )
 
-_SLOT = re.compile(r'^slot\d+$')
 _COLOURS = {'deck': (0.12, 0.47, 0.71), 'slab1': (1.0, 0.5, 0.05), 'slab2': (0.17, 0.63, 0.17),
             'supports': (0.3, 0.3, 0.3), 'joints': (0.6, 0.0, 0.6), 'ground': (0.55, 0.39, 0.24),
             'voids': (0.9, 0.31, 0.08), 'bodies': (0.5, 0.5, 0.55), 'text': (0.1, 0.1, 0.1)}
@@ -235,7 +234,7 @@ class MarkerOutputs:
         self.run = getattr(getattr(node, 'proto', None), 'run', 1)
         self._states: set = set()
         names = scene.names
-        if names and all(_SLOT.match(n) for n in names):
+        if names and all(SLOT_NAME.fullmatch(n) for n in names):
             # a traffic stream on slots: the bodies of each slot's vehicle as it enters
             node.create_subscription(String, tp.TRAFFIC_VEHICLES, self._on_vehicle,
                                      m.STEP_QOS)

@@ -16,7 +16,7 @@ from std_msgs.msg import String
 
 from vbi_twin.core.slots import SlotFleet
 from vbi_twin.nodes import messages as m
-from vbi_twin.protocol.traffic_feed import slot_layout, TrafficFeed  # noqa: F401 (re-exported)
+from vbi_twin.protocol.traffic_feed import TrafficFeed
 
 
 class TrafficSource:
@@ -51,21 +51,6 @@ class TrafficSource:
     def fleet(self) -> SlotFleet:
         """The slots of the run followed."""
         return self.feed.fleet
-
-    @property
-    def stats(self) -> Any:
-        """The feed counters of the run followed (:class:`~vbi_twin.io.traffic.FeedStats`)."""
-        return self.feed.stats
-
-    @property
-    def live(self) -> Any:
-        """The live record parser (None: a feed file)."""
-        return self.feed.live
-
-    @property
-    def unusable(self) -> int:
-        """Records of the run that made no vehicle."""
-        return self.feed.unusable
 
     def _on_record(self, msg: String) -> None:
         """Take one live record; whatever it holds, a bad one is counted and logged."""
